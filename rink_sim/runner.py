@@ -1,0 +1,170 @@
+"""Run a scene end to end: simulate, write the trace + sidecar, and (optionally) the MP4 / a PNG.
+
+This is what ``python -m rink_sim run`` calls; :func:`run_scene` is also the library entry point for
+notebooks and parameter sweeps. All outputs are written atomically: an error or Ctrl-C leaves no
+half-written file behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import platform
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from controllers.params import Params
+from rink_sim import __version__
+from rink_sim.errors import ConfigError
+from rink_sim.frames import TraceFrame
+from rink_sim.progress import Progress
+from rink_sim.scene import Scene
+from rink_sim.simulation import Simulation
+from rink_sim.trace import TraceWriter, meta_path_for, write_meta
+from rink_sim.world import WorldParams
+
+
+@dataclass(frozen=True)
+class RunOutputs:
+    """Where a run writes. ``None`` skips that output."""
+
+    trace: Path | None
+    video: Path | None = None
+    snapshot: Path | None = None
+    snapshot_t: float | None = None
+
+
+@dataclass(frozen=True)
+class RunResult:
+    scene: str
+    n_frames: int
+    sim_seconds: float
+    wall_seconds: float
+    outputs: RunOutputs
+    stats: dict[str, int]
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else float("inf")
+
+
+def package_versions() -> dict[str, str]:
+    out = {"python": platform.python_version(), "rink_sim": __version__}
+    for name in ("numpy", "scipy", "pymunk", "qpsolvers", "piqp", "imageio", "imageio-ffmpeg", "pillow"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def run_meta(sim: Simulation, stats: dict[str, int]) -> dict[str, Any]:
+    """The JSON sidecar: scene, every parameter, rink geometry, timing, counters, versions."""
+    scene, rink = sim.scene, sim.scene.rink
+    wp = sim.world_params
+    return {
+        "format": "rink_sim.trace/1",
+        "scene": {
+            "name": scene.name,
+            "description": scene.description,
+            "provenance": scene.provenance,
+            "source_path": scene.source_path,
+            "n_frames_simulated": sim.n_frames,
+            "n_frames_in_scene": scene.n_frames,
+            "n_defenders": scene.n_defenders,
+            "attacker_ids": list(scene.attacker_ids),
+            "has_real_defenders": scene.defenders_real is not None,
+        },
+        "fps": scene.fps,
+        "params": sim.params.to_dict(),
+        "world": _asdict(wp),
+        "physics": {
+            "timestep_s": wp.physics_dt(scene.fps),
+            "substeps_per_frame": wp.substeps(scene.fps),
+        },
+        "rink": {
+            "preset": rink.preset.value,
+            "length_m": rink.length,
+            "width_m": rink.width,
+            "corner_radius_m": rink.corner_radius,
+            "goal_line_m": rink.goal_line,
+            "blue_line_m": rink.blue_line,
+            "density_goal_point": list(rink.goal_point),
+        },
+        "counters": stats,
+        "versions": package_versions(),
+    }
+
+
+def _asdict(obj: Any) -> dict[str, Any]:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+    return dict(obj)
+
+
+def run_scene(
+    scene: Scene,
+    outputs: RunOutputs,
+    params: Params | None = None,
+    world_params: WorldParams | None = None,
+    duration: float | None = None,
+    progress: bool = True,
+    render_options: Any = None,
+) -> RunResult:
+    """Simulate ``scene`` and write the requested outputs."""
+    want_frames = outputs.video is not None or outputs.snapshot is not None
+    sim = Simulation(scene, params, world_params, duration=duration, keep_phi=want_frames)
+    if outputs.snapshot_t is not None:
+        t_max = (sim.n_frames - 1) / scene.fps
+        if not 0 <= outputs.snapshot_t <= t_max:
+            raise ConfigError(f"--snapshot {outputs.snapshot_t} s is outside the run [0, {t_max:.2f}] s")
+    start = time.perf_counter()
+    with contextlib.ExitStack() as stack:
+        trace = stack.enter_context(TraceWriter(outputs.trace)) if outputs.trace else None
+        sink = stack.enter_context(_visual_sink(sim, outputs, render_options)) if want_frames else None
+        bar = stack.enter_context(Progress(sim.n_frames, f"{scene.name}", enabled=progress))
+        for fr in sim:
+            if trace is not None:
+                trace.write(fr)
+            if sink is not None:
+                sink(fr)
+            bar.update()
+        stats = sim.stats.as_dict()
+        if outputs.trace is not None:
+            write_meta(meta_path_for(outputs.trace), run_meta(sim, stats))
+    wall = time.perf_counter() - start
+    return RunResult(scene.name, sim.n_frames, (sim.n_frames - 1) / scene.fps, wall, outputs, stats)
+
+
+@contextlib.contextmanager
+def _visual_sink(sim: Simulation, outputs: RunOutputs, render_options: Any) -> Iterator[Any]:
+    """A callable taking each frame: renders it into the MP4 and/or the snapshot PNG."""
+    from rink_sim.render import Renderer, RenderOptions
+    from rink_sim.video import Mp4Writer, write_png
+
+    opts = render_options if render_options is not None else RenderOptions()
+    renderer = Renderer(sim.scene.rink, opts, scene_name=sim.scene.name, p=sim.params.p,
+                        geometry=sim.scene.rink.density_geometry())
+    snap_frame = None if outputs.snapshot_t is None else int(round(outputs.snapshot_t * sim.scene.fps))
+    history: list[TraceFrame] = []
+    keep = max(1, int(round(opts.trail_seconds * sim.scene.fps))) if hasattr(opts, "trail_seconds") else 30
+    with contextlib.ExitStack() as stack:
+        writer = None
+        if outputs.video is not None:
+            writer = stack.enter_context(Mp4Writer(outputs.video, sim.scene.fps, renderer.size))
+
+        def sink(fr: TraceFrame) -> None:
+            image = renderer.render(fr, history)
+            if writer is not None:
+                writer.append(image)
+            if snap_frame is not None and fr.frame == snap_frame and outputs.snapshot is not None:
+                write_png(outputs.snapshot, image)
+            history.append(fr)
+            if len(history) > keep:
+                del history[0]
+
+        yield sink
