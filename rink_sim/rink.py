@@ -279,6 +279,37 @@ class Rink:
         inside = points_in_polygon(pts, a)
         return np.where(inside, dist, -dist)
 
+    def clamp_inside(self, points: np.ndarray, margin: float) -> np.ndarray:
+        """Move ``points`` (N, 2) onto the ice, each inside the outline by at least ``margin``.
+
+        The target set is the core box ``[R, L−R] × [R, W−R]`` grown by a disc of radius
+        ``ρ = R·cos(π/64) − margin`` (R the corner radius; ``R·cos(π/64)`` is the distance from a
+        corner centre to the outline's chords, 16 per quarter arc). It is convex and lies inside the
+        polygon by at least ``margin``; points already in it are returned unchanged, the others are
+        projected onto it exactly (nearest point). NaN rows stay NaN.
+
+        Raises:
+            ConfigError: ``margin`` is negative or too large for this rink's corners.
+        """
+        pts = np.array(points, dtype=float).reshape(-1, 2)
+        r_chord = self.corner_radius * np.cos(np.pi / (4 * SEGMENTS_PER_ARC))
+        # core box [lo, L - lo] x [lo, W - lo], grown by a disc of radius rho
+        if self.corner_radius > 0:
+            lo, rho = self.corner_radius, r_chord - margin
+        else:
+            lo, rho = margin, 0.0
+        hi_x, hi_y = self.length - lo, self.width - lo
+        if not (margin >= 0 and rho >= 0 and lo <= hi_x and lo <= hi_y):
+            raise ConfigError(
+                f"rink {str(self.preset)!r}: clamp margin must be in [0, {r_chord}], got {margin}"
+            )
+        q = np.column_stack([np.clip(pts[:, 0], lo, hi_x), np.clip(pts[:, 1], lo, hi_y)])
+        d = pts - q
+        n = np.hypot(d[:, 0], d[:, 1])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.where(n > rho, rho / n, 1.0)
+        return q + d * scale[:, None]
+
     def contains(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Which of ``points`` (N, 2) lie inside the outline polygon by at least ``margin`` [m]?
 
