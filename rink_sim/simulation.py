@@ -87,7 +87,8 @@ class Simulation:
         self.controller = Controller(self.params, rink.outline, rink.density_geometry())
         self.defender_ids = defender_ids(scene.n_defenders)
         self.stats = RunStats()
-        self._att_vel = np.nan_to_num(scene.attacker_velocities(), nan=0.0)
+        self.attacker_vel = np.nan_to_num(scene.attacker_velocities(), nan=0.0)
+        """(F, m, 2) smoothed attacker velocities the controller uses (0 where undefined)."""
 
     @property
     def frame_dt(self) -> float:
@@ -114,7 +115,7 @@ class Simulation:
             state = State(
                 defenders=def_pos,
                 attackers=att_pos[present],
-                attacker_vel=self._att_vel[k, present],
+                attacker_vel=self.attacker_vel[k, present],
                 puck_holder=holder_idx,
             )
             cmd = self.controller.command(state)
