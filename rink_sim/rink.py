@@ -306,9 +306,10 @@ class Rink:
         q = np.column_stack([np.clip(pts[:, 0], lo, hi_x), np.clip(pts[:, 1], lo, hi_y)])
         d = pts - q
         n = np.hypot(d[:, 0], d[:, 1])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            scale = np.where(n > rho, rho / n, 1.0)
-        return q + d * scale[:, None]
+        outside = n > rho
+        out = pts.copy()
+        out[outside] = q[outside] + d[outside] * (rho / n[outside])[:, None]
+        return out
 
     def contains(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Which of ``points`` (N, 2) lie inside the outline polygon by at least ``margin`` [m]?
