@@ -286,7 +286,8 @@ class Rink:
         ``ρ = R·cos(π/64) − margin`` (R the corner radius; ``R·cos(π/64)`` is the distance from a
         corner centre to the outline's chords, 16 per quarter arc). It is convex and lies inside the
         polygon by at least ``margin``; points already in it are returned unchanged, the others are
-        projected onto it exactly (nearest point). NaN rows stay NaN.
+        projected onto it (nearest point; within 1e-12 relative, so the clamp is idempotent). NaN
+        rows stay NaN.
 
         Raises:
             ConfigError: ``margin`` is negative or too large for this rink's corners.
@@ -306,7 +307,7 @@ class Rink:
         q = np.column_stack([np.clip(pts[:, 0], lo, hi_x), np.clip(pts[:, 1], lo, hi_y)])
         d = pts - q
         n = np.hypot(d[:, 0], d[:, 1])
-        outside = n > rho
+        outside = n > rho * (1 + 1e-12)  # a projected point stays put (idempotent) despite rounding
         out = pts.copy()
         out[outside] = q[outside] + d[outside] * (rho / n[outside])[:, None]
         return out
