@@ -1,0 +1,104 @@
+"""Online selection of pass-cut pairs (paper Alg. 2).
+
+O = attackers in the house Y other than the puck holder, D = defenders in the house. While both
+are non-empty: take the receiver i ∈ O closest to the goal point, give it the defender
+d ∈ D with the largest ellipsoidal barrier ``h(P_d, P_i, P_puckholder)`` (eq. 31, X1 = receiver,
+X2 = puck holder), add ``(d, i)`` and remove both. Without a puck holder there is nothing to cut.
+
+Ties are broken deterministically: among receivers at exactly the same distance from the goal, and
+among defenders with exactly the same h, the lowest index wins. House membership is decided by the
+caller (the density module owns the house geometry) and passed in as boolean masks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controllers.cbf import h
+
+
+def _points(name: str, value: np.ndarray) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"pair_passcut: {name} must have shape (k, 2), got {arr.shape}")
+    return arr
+
+
+def _mask(name: str, value: np.ndarray, count: int) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.shape != (count,) or arr.dtype != bool:
+        raise ValueError(
+            f"pair_passcut: {name} must be a bool array of shape ({count},), "
+            f"got dtype {arr.dtype} shape {arr.shape}"
+        )
+    return arr
+
+
+def _finite_rows(name: str, arr: np.ndarray, rows: list[int]) -> None:
+    bad = [i for i in rows if not np.all(np.isfinite(arr[i]))]
+    if bad:
+        raise ValueError(
+            f"pair_passcut: {name} rows {bad} take part in the pairing but are not finite: "
+            f"{arr[bad].tolist()}"
+        )
+
+
+def pair_passcut(
+    defenders: np.ndarray,
+    attackers: np.ndarray,
+    puck_holder: int | None,
+    def_in_house: np.ndarray,
+    att_in_house: np.ndarray,
+    goal: np.ndarray,
+    d: float,
+) -> list[tuple[int, int]]:
+    """Alg. 2: the pass-cut pairs ``(defender index, attacker index)`` in the order chosen.
+
+    ``defenders`` (n, 2), ``attackers`` (m, 2), ``puck_holder`` an attacker index or None,
+    ``def_in_house`` (n,) and ``att_in_house`` (m,) bool masks of membership in the house Y,
+    ``goal`` (2,) the goal point, ``d`` the ellipse's minor axis. Only the players that take part
+    (the puck holder, O and D) need finite positions, so absent attackers may be NaN rows with
+    ``att_in_house`` False. Each defender and each attacker appears in at most one pair; the
+    number of pairs is ``min(|O|, |D|)``.
+    """
+    D_pos = _points("defenders", defenders)
+    A_pos = _points("attackers", attackers)
+    in_d = _mask("def_in_house", def_in_house, len(D_pos))
+    in_a = _mask("att_in_house", att_in_house, len(A_pos))
+    g = np.asarray(goal, dtype=float)
+    if g.shape != (2,) or not np.all(np.isfinite(g)):
+        raise ValueError(f"pair_passcut: goal must be a finite (2,) point, got {goal!r}")
+    if not (math.isfinite(float(d)) and float(d) > 0.0):
+        raise ValueError(f"pair_passcut: d must be a finite number > 0, got {d!r}")
+    if puck_holder is None:
+        return []
+    if isinstance(puck_holder, bool) or not 0 <= int(puck_holder) < len(A_pos):
+        raise ValueError(
+            f"pair_passcut: puck_holder must be None or an attacker index in "
+            f"[0, {len(A_pos)}), got {puck_holder!r}"
+        )
+    pu = int(puck_holder)
+    receivers = [i for i in range(len(A_pos)) if in_a[i] and i != pu]
+    free = [j for j in range(len(D_pos)) if in_d[j]]
+    if not receivers or not free:
+        return []
+    _finite_rows("attackers", A_pos, [*receivers, pu])
+    _finite_rows("defenders", D_pos, free)
+    # closest to the goal first; equal distances keep ascending index (stable sort)
+    dist = np.hypot(A_pos[receivers, 0] - g[0], A_pos[receivers, 1] - g[1])
+    order = [receivers[k] for k in np.argsort(dist, kind="stable")]
+    holder = A_pos[pu]
+    pairs: list[tuple[int, int]] = []
+    for i in order:
+        if not free:
+            break
+        best_j, best_h = free[0], -math.inf
+        for j in free:  # ascending: a strictly larger h is needed to replace a lower index
+            hj = h(D_pos[j], A_pos[i], holder, d)
+            if hj > best_h:
+                best_j, best_h = j, hj
+        pairs.append((best_j, i))
+        free.remove(best_j)
+    return pairs
