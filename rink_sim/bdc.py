@@ -1,0 +1,512 @@
+"""Big Data Cup 2022 importer: one power play's tracking CSV (+ play-by-play) -> :class:`Scene`.
+
+``import_bdc(tracking_csv)`` reads the official tracking format (``frame_id, period, track_id,
+team_id, team_name, jersey_number, x_ft, y_ft``), converts it with the one coordinate-system object
+:class:`BdcCoordinates` (feet -> metres, the 180° turn that puts the attacked goal on the left),
+identifies players by team and jersey (``"FIN-17"``; undetected jerseys keep their track:
+``"FIN-track57"``), drops tracker glitches, bridges short gaps (marked as interpolated), smooths
+positions lightly and derives the puck holder from the play-by-play (:mod:`rink_sim.bdc_events`).
+The rules, and why, are in docs/bdc-import.md; every count is in the :class:`BdcImportReport`.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rink_sim import bdc_events as ev
+from rink_sim.errors import DataError
+from rink_sim.rink import FOOT, Rink
+from rink_sim.scene import Scene
+
+TRACKING_COLUMNS = ("frame_id", "period", "track_id", "team_id", "team_name", "jersey_number",
+                    "x_ft", "y_ft")
+NO_JERSEY = 100
+"""The tracker's jersey number for "not detected"."""
+TEAM_CODES = {"Finland": "FIN", "ROC": "ROC", "Switzerland": "SUI", "Canada": "CAN", "USA": "USA",
+              "United States": "USA", "Sweden": "SWE", "Czechia": "CZE", "Japan": "JPN",
+              "Denmark": "DEN", "China": "CHN"}
+
+
+@dataclass(frozen=True)
+class BdcCoordinates:
+    """The provider's coordinate systems and the one place where they become ours.
+
+    Tracking: feet, origin at the bottom-left corner of the 200 × 85 ft rink as the broadcast camera
+    sees it (camera side y = 0), x along the length. Events: feet, the same rink seen by the
+    event's team attacking +x; against the tracking they are mirrored in y (found from the data:
+    every power play matches tracked players only this way, docs/bdc-import.md), so an event of
+    a team attacking +x in the tracking is at ``(x, W − y)`` there, one attacking −x at
+    ``(L − x, y)``.
+    Ours: metres, same origin and axes, the attacked goal on the left: when the power play attacks
+    +x the positions are turned by 180° (x -> L − x and y -> W − y; a rotation keeps handedness).
+    """
+
+    length_ft: float = 200.0
+    width_ft: float = 85.0
+    metres_per_unit: float = FOOT
+
+    def event_to_tracking(self, xy: tuple[float, float], attacks_right: bool
+                          ) -> tuple[float, float]:
+        """Event coordinates [ft] of a team attacking +x (or −x) in the tracking -> tracking ft."""
+        x, y = xy
+        return (x, self.width_ft - y) if attacks_right else (self.length_ft - x, y)
+
+    def to_scene(self, x_ft: np.ndarray, y_ft: np.ndarray, pp_attacks_right: bool) -> np.ndarray:
+        """Tracking feet -> scene metres (N, 2), turned by 180° when the power play attacks +x."""
+        x, y = np.asarray(x_ft, float), np.asarray(y_ft, float)
+        if pp_attacks_right:
+            x, y = self.length_ft - x, self.width_ft - y
+        return np.column_stack([x, y]) * self.metres_per_unit
+
+
+COORDS = BdcCoordinates()
+
+
+@dataclass(frozen=True)
+class ImportOptions:
+    """Cleaning thresholds (defaults in docs/bdc-import.md)."""
+
+    fps: float = 30.0
+    max_speed: float = 12.0  # m/s between frames; faster is a tracker glitch
+    max_gap: float = 0.5  # s; longer gaps stay gaps
+    min_segment: int = 5  # frames; a shorter piece between impossible jumps is a glitch
+    min_track: int = 6  # observed frames; shorter identities are phantoms and dropped
+    off_ice: float = 1.0  # m outside the boards beyond which a detection is dropped (else clamped)
+    smooth: int = 2  # half-width [frames] of the centred moving average on positions
+    pass_speed: float = 15.0  # m/s, for the puck's flight time of a completed pass
+
+
+@dataclass(frozen=True, eq=False)
+class BdcImportReport:
+    """What the import did: sources, decisions and counts (all counts over the selected window)."""
+
+    tracking_path: str
+    events_path: str | None
+    game: str
+    period: int
+    pp_number: int
+    pp_team: str
+    pk_team: str
+    pp_attacked_right: bool
+    direction_rule: str
+    first_frame_id: int
+    n_frames: int
+    attacker_ids: tuple[str, ...]
+    defender_ids: tuple[str, ...]
+    bridged_frames: int
+    long_gap_frames: int
+    glitches: int
+    off_ice_dropped: int
+    clamped: int
+    phantoms_dropped: int
+    duplicates: int
+    holder_frames: int
+    holder_unavailable_frames: int
+    event_delays: tuple[float, ...]
+    pk_goalie: np.ndarray | None = field(default=None, repr=False)
+
+    def summary(self) -> str:
+        """One paragraph for the scene's provenance and the CLI."""
+        g = "none seen" if self.pk_goalie is None or not np.isfinite(self.pk_goalie).any() else (
+            f"tracked in {int(np.isfinite(self.pk_goalie[:, 0]).sum())} frames, not simulated")
+        return (f"Big Data Cup 2022 (Stathletes, public data, non-commercial use), "
+                f"{Path(self.tracking_path).name}; power play {self.pp_team} vs {self.pk_team}, "
+                f"attack direction from {self.direction_rule}"
+                f"{' (turned 180°)' if self.pp_attacked_right else ''}; {self.n_frames} frames "
+                f"from frame_id {self.first_frame_id}; {len(self.attacker_ids)} attacker ids, "
+                f"{len(self.defender_ids)} penalty-killer ids; PK goalie {g}; bridged "
+                f"{self.bridged_frames} frames, long gaps {self.long_gap_frames} frames, glitches "
+                f"{self.glitches}, off ice {self.off_ice_dropped} dropped / {self.clamped} "
+                f"clamped, phantom ids {self.phantoms_dropped}, duplicate detections "
+                f"{self.duplicates}; puck holder in {self.holder_frames} frames "
+                f"({self.holder_unavailable_frames} frames without the holder tracked); event "
+                f"delays per video shot {list(self.event_delays)} s.")
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """The tracking CSV as arrays (one entry per detection)."""
+
+    path: Path
+    frame: np.ndarray
+    track: np.ndarray
+    team: np.ndarray  # tracking team name per detection (object array)
+    jersey: np.ndarray
+    x_ft: np.ndarray
+    y_ft: np.ndarray
+
+
+def read_tracking(path: Path) -> Tracking:
+    """Read and check the official tracking CSV (DataError naming row, column and value)."""
+    rows = ev.read_csv(path, TRACKING_COLUMNS, "tracking")
+    if not rows:
+        raise DataError(f"{path}: tracking file has no rows; allowed: at least one detection")
+    periods = {r["period"].strip() for r in rows}
+    if len(periods) != 1:
+        raise DataError(f"{path}: column 'period' has values {sorted(periods)}; allowed: one "
+                        f"period per file")
+    cols: dict[str, list[float]] = {c: [] for c in ("frame_id", "track_id", "jersey_number",
+                                                     "x_ft", "y_ft")}
+    for i, r in enumerate(rows, start=2):
+        for c, lst in cols.items():
+            lst.append(ev.number(path, i, c, r[c], integer=c not in ("x_ft", "y_ft")))
+    return Tracking(path, np.array(cols["frame_id"], int), np.array(cols["track_id"], int),
+                    np.array([r["team_name"].strip() for r in rows], dtype=object),
+                    np.array(cols["jersey_number"], int), np.array(cols["x_ft"]),
+                    np.array(cols["y_ft"]))
+
+
+def team_code(name: str) -> str:
+    """Three-letter code of a tracking team name (IOC code where known)."""
+    return TEAM_CODES.get(name, re.sub(r"[^A-Za-z]", "", name)[:3].upper() or "TEAM")
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(),
+                    strict=True))
+
+
+def clean_track(p: np.ndarray, shot: np.ndarray, opt: ImportOptions
+                ) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
+    """Glitches out, short gaps bridged, light smoothing, for one player's (F, 2) positions [m].
+
+    ``shot[k]`` is the video-shot index of frame k (−1 = no main camera); gaps are never bridged
+    across shots. Returns (positions, interpolated flags, counts).
+    """
+    p = p.copy()
+    n = {"glitches": 0, "bridged": 0, "long_gap": 0}
+    gap = int(round(opt.max_gap * opt.fps))
+    for _ in range(3):  # pieces between impossible jumps that are too short to be a player
+        idx = np.flatnonzero(np.isfinite(p[:, 0]))
+        if len(idx) < 2:
+            break
+        dk = np.diff(idx)
+        speed = np.hypot(*np.diff(p[idx], axis=0).T) * opt.fps / dk
+        cut = np.flatnonzero((speed > opt.max_speed) | (dk > gap + 1)) + 1
+        jumps = set(np.flatnonzero(speed > opt.max_speed) + 1)
+        bounds = [0, *cut.tolist(), len(idx)]
+        removed = False
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            by_jump = a in jumps or b in jumps
+            if by_jump and b - a < opt.min_segment:
+                p[idx[a:b]] = np.nan
+                n["glitches"] += b - a
+                removed = True
+        if not removed:
+            for j in sorted(jumps):  # a jump between two real pieces: never difference across it
+                p[idx[j]] = np.nan
+                n["glitches"] += 1
+            break
+    interp = np.zeros(len(p), bool)
+    present = np.isfinite(p[:, 0])
+    idx = np.flatnonzero(present)
+    for a, b in zip(idx[:-1], idx[1:], strict=True):
+        if b - a < 2:
+            continue
+        missing = b - a - 1
+        ok = (missing <= gap and shot[a] == shot[b] >= 0
+              and np.hypot(*(p[b] - p[a])) * opt.fps / (b - a) <= opt.max_speed)
+        if ok:
+            w = (np.arange(a + 1, b) - a) / (b - a)
+            p[a + 1:b] = p[a] + w[:, None] * (p[b] - p[a])
+            interp[a + 1:b] = True
+            n["bridged"] += missing
+        else:
+            n["long_gap"] += missing
+    if opt.smooth > 0:
+        q = p.copy()
+        for s, e in _runs(np.isfinite(p[:, 0])):
+            for k in range(s, e):
+                h = min(opt.smooth, k - s, e - 1 - k)
+                q[k] = p[k - h:k + h + 1].mean(axis=0)
+        p = q
+    return p, interp, n
+
+
+def _find(explicit: str | Path | None, candidates: list[Path]) -> Path | None:
+    if explicit is not None:
+        return Path(explicit)
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def import_bdc(tracking_csv: str | Path, events_csv: str | Path | None = None,
+               start: float | None = None, end: float | None = None, *,
+               roster: str | Path | None = None, pp_info: str | Path | None = None,
+               pp_team: str | None = None, options: ImportOptions | None = None) -> Scene:
+    """Import one power play as a Scene (``import_bdc_report`` also returns the report).
+
+    Args:
+        tracking_csv: ``<game folder>/<YYYY-MM-DD> <AWAY> at <HOME> P<p> PP<n>.csv``.
+        events_csv: the play-by-play CSV; default: ``pxp_*.csv`` in the data folder (the game
+            folder's parent), if there is one.
+        start, end: the window [s] relative to the file's first frame (both ends included).
+        roster, pp_info: defaults ``<game folder>/<game> roster.csv`` and ``<data>/pp_info.csv``.
+        pp_team: the power-play team's tracking name, needed only without play-by-play.
+    """
+    return import_bdc_report(tracking_csv, events_csv, start, end, roster=roster,
+                             pp_info=pp_info, pp_team=pp_team, options=options)[0]
+
+
+def import_bdc_report(tracking_csv: str | Path, events_csv: str | Path | None = None,
+                      start: float | None = None, end: float | None = None, *,
+                      roster: str | Path | None = None, pp_info: str | Path | None = None,
+                      pp_team: str | None = None, options: ImportOptions | None = None
+                      ) -> tuple[Scene, BdcImportReport]:
+    """:func:`import_bdc`, returning ``(scene, report)``."""
+    opt = options or ImportOptions()
+    path = Path(tracking_csv)
+    game = ev.parse_game_name(path)
+    data_dir = path.parent.parent
+    tr = read_tracking(path)
+    unknown = sorted(set(tr.team.tolist()) - {game.home, game.away})
+    if unknown:
+        row = int(np.flatnonzero(tr.team == unknown[0])[0]) + 2
+        raise DataError(f"{path}: row {row}, column 'team_name': unknown team {unknown[0]!r}; "
+                        f"allowed: {game.away!r} or {game.home!r} (from the file name)")
+    info_path = _find(pp_info, [data_dir / "pp_info.csv"])
+    clock = ev.read_pp_info(info_path, game) if info_path else None
+    ev_path = _find(events_csv, sorted(data_dir.glob("pxp_*.csv")))
+    selection = None
+    if ev_path is not None:
+        if clock is None:
+            raise DataError(f"{path}: pp_info.csv not found in {data_dir}; it is needed to put the "
+                            f"play-by-play on the tracking clock; pass pp_info=")
+        selection = ev.read_events(ev_path, game, clock)
+    if pp_team is None and selection is None:
+        raise DataError(f"{path}: without play-by-play the power-play team is unknown; pass "
+                        f"events_csv= (pxp_womens_oly_2022_v2.csv) or pp_team= ({game.away!r} or "
+                        f"{game.home!r})")
+    if pp_team is not None and pp_team not in (game.home, game.away):
+        raise DataError(f"{path}: pp_team {pp_team!r} is not a team of {game.game}; allowed: "
+                        f"{game.away!r} or {game.home!r}")
+    roster_path = _find(roster, [path.parent / f"{game.game} roster.csv"])
+    players = ev.read_roster(roster_path, game) if roster_path else {}
+    shots_path = path.parent / f"videoShotsInfo_{path.name}"
+    shots = ev.read_shots(shots_path) if shots_path.is_file() else []
+    for value, name in ((start, "start"), (end, "end")):
+        if value is not None and not (isinstance(value, int | float) and math.isfinite(value)
+                                      and value >= 0):
+            raise DataError(f"{path}: {name} = {value!r}; allowed: a number of seconds >= 0 "
+                            f"relative to the file's first frame")
+    return _assemble(tr, game, opt, selection, ev_path, pp_team, clock, players, shots,
+                     start, end)
+
+
+def _goalie_tracks(tr: Tracking, xy: np.ndarray, rink: Rink, players: dict[str, tuple[str, int,
+                   bool]], defends_left: dict[str, bool]) -> set[int]:
+    """Track ids of goalies: a roster goalie's jersey, or >= 90 % of >= 30 detections in the crease.
+
+    The crease test uses a disc of 8 ft around the centre of the goal line the team defends; a
+    roster goalie's jersey counts only on a track whose median distance from there is < 4 m (the
+    tracker misreads numbers).
+    """
+    goalie_jerseys = {(t, j) for t, j, g in players.values() if g}
+    out = set()
+    for tid in np.unique(tr.track):
+        sel = tr.track == tid
+        team = tr.team[sel][0]
+        gx = rink.goal_line if defends_left[team] else rink.length - rink.goal_line
+        d = np.hypot(xy[sel, 0] - gx, xy[sel, 1] - rink.width / 2)
+        d = d[np.isfinite(d)]
+        if not len(d):
+            continue
+        by_jersey = (team, int(tr.jersey[sel][0])) in goalie_jerseys and np.median(d) < 4.0
+        if by_jersey or (len(d) >= 30 and np.mean(d < 8 * FOOT) >= 0.9):
+            out.add(int(tid))
+    return out
+
+
+def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
+              selection: ev.EventSelection | None, ev_path: Path | None, pp_team: str | None,
+              clock: ev.PowerPlayClock | None, players: dict[str, tuple[str, int, bool]],
+              shots: list[tuple[int, int]], start: float | None, end: float | None
+              ) -> tuple[Scene, BdcImportReport]:
+    rink = Rink.from_preset("nhl")
+    pp = pp_team or (selection.pp_team if selection else game.home)
+    pk = game.home if pp == game.away else game.away
+    order = np.argsort(tr.frame, kind="stable")
+    tr = Tracking(tr.path, *(a[order] for a in (tr.frame, tr.track, tr.team, tr.jersey,
+                                                tr.x_ft, tr.y_ft)))
+    right, rule = (None, "")
+    if selection is not None:
+        right, rule = ev.attack_direction(selection, COORDS.event_to_tracking, tr.frame,
+                                          tr.x_ft, tr.y_ft, opt.fps)
+    if right is None:  # no usable events: the power play is played in its attacking half
+        share = float(np.mean(tr.x_ft > COORDS.length_ft / 2))
+        right, rule = share > 0.5, f"where play happens ({share:.0%} of detections in the +x half)"
+    xy = COORDS.to_scene(tr.x_ft, tr.y_ft, right)
+    # off-ice detections: dropped beyond opt.off_ice, else clamped onto the ice
+    dist = rink.distance_to_boards(xy)
+    off = dist < -opt.off_ice
+    near = (~off) & (dist < 0.05)
+    xy[near] = rink.clamp_inside(xy[near], 0.05)
+    xy[off] = np.nan
+    goalies = _goalie_tracks(tr, xy, rink, players, {pk: True, pp: False})
+    first = int(tr.frame.min())
+    n_all = int(tr.frame.max()) - first + 1
+    shot = np.full(n_all, -1)
+    for i, (a, b) in enumerate(shots or [(first, first + n_all - 1)]):
+        shot[max(0, a - first):max(0, b - first + 1)] = i
+    k0 = 0 if start is None else int(math.ceil(start * opt.fps - 1e-9))
+    k1 = n_all - 1 if end is None else min(n_all - 1, int(math.floor(end * opt.fps + 1e-9)))
+    if k0 > k1:
+        raise DataError(f"{tr.path}: empty selection start={start}, end={end}; allowed: "
+                        f"0 <= start <= end <= {(n_all - 1) / opt.fps:g} s (the file's length)")
+    counts = dict.fromkeys(("bridged", "long_gap", "glitches", "phantoms", "dup"), 0)
+    tracks: dict[str, dict[str, np.ndarray]] = {pp: {}, pk: {}}
+    interp_of: dict[str, np.ndarray] = {}
+    goalie = np.full((n_all, 2), np.nan)
+    track_len = {int(t): int(c) for t, c in zip(*np.unique(tr.track, return_counts=True),
+                                                strict=True)}
+    ident = [f"{team_code(t)}-{j}" if j != NO_JERSEY else f"{team_code(t)}-track{k}"
+             for t, j, k in zip(tr.team, tr.jersey, tr.track, strict=True)]
+    by_id: dict[tuple[str, str], list[int]] = {}
+    for i, pid in enumerate(ident):
+        if np.isfinite(xy[i, 0]):
+            by_id.setdefault((tr.team[i], pid), []).append(i)
+    for (team, pid), rows in by_id.items():
+        rows.sort(key=lambda i: (tr.frame[i], -track_len[int(tr.track[i])]))
+        p = np.full((n_all, 2), np.nan)
+        is_goalie = np.zeros(n_all, bool)
+        for i in rows:
+            k = tr.frame[i] - first
+            if np.isfinite(p[k, 0]) or is_goalie[k]:
+                counts["dup"] += 1
+                continue
+            if int(tr.track[i]) in goalies:
+                is_goalie[k] = True
+                gx = rink.goal_line
+                if team == pk and not (np.hypot(*(goalie[k] - (gx, rink.width / 2)))
+                                       <= np.hypot(*(xy[i] - (gx, rink.width / 2)))):
+                    goalie[k] = xy[i]
+                continue
+            p[k] = xy[i]
+        if np.isfinite(p[:, 0]).sum() < opt.min_track:
+            counts["phantoms"] += int(np.isfinite(p[:, 0]).sum() > 0)
+            continue
+        q, interp, n = clean_track(p, shot, opt)
+        sl = slice(k0, k1 + 1)
+        if not np.isfinite(q[sl, 0]).any():
+            continue
+        for key, name in (("bridged", "bridged"), ("long_gap", "long_gap"),
+                          ("glitches", "glitches")):
+            counts[key] += n[name]
+        tracks[team][pid] = q[sl]
+        interp_of[pid] = interp[sl]
+    ids_of = {t: sorted(tracks[t], key=_id_order) for t in (pp, pk)}
+    if not ids_of[pp]:
+        raise DataError(f"{tr.path}: no {pp} skater tracked in frames {k0}..{k1}; allowed: a "
+                        f"window in which the power-play team is seen")
+    n_frames = k1 - k0 + 1
+    att = np.stack([tracks[pp][i] for i in ids_of[pp]], axis=1)
+    att_interp = np.stack([interp_of[i] for i in ids_of[pp]], axis=1)
+    real = (np.stack([tracks[pk][i] for i in ids_of[pk]], axis=1) if ids_of[pk] else None)
+    holder, delays, n_unavail = _holders(selection, tr, game, pp, right, clock, players,
+                                         shots, first, n_all, opt, ids_of[pp], att, k0, k1)
+    n_def = min(10, max(1, selection.pk_skaters if selection else 4))
+    initial = None
+    if real is not None:
+        p0 = real[0][np.isfinite(real[0, :, 0])]
+        if len(p0) >= n_def:
+            gx, gy = rink.goal_point
+            initial = p0[np.argsort(np.hypot(p0[:, 0] - gx, p0[:, 1] - gy))[:n_def]]
+    report = BdcImportReport(
+        str(tr.path), str(ev_path) if ev_path else None, game.game, game.period,
+        game.pp_number, pp, pk, bool(right), rule, first + k0, n_frames, tuple(ids_of[pp]),
+        tuple(ids_of[pk]), counts["bridged"], counts["long_gap"], counts["glitches"],
+        int(off.sum()), int(near.sum()), counts["phantoms"], counts["dup"],
+        sum(h is not None for h in holder), n_unavail, tuple(delays), goalie[k0:k1 + 1])
+    name = re.sub(r"[^a-z0-9]+", "-", tr.path.stem.lower()).strip("-")
+    scene = Scene(f"bdc-{name}", f"{game.game}, period {game.period}, power play "
+                  f"{game.pp_number}: {pp} (attacking, 5) against {pk} ({n_def} penalty killers)",
+                  report.summary(), rink, opt.fps, n_def, tuple(ids_of[pp]), att, att_interp,
+                  tuple(holder), None, tuple(ids_of[pk]), real, initial, str(tr.path))
+    return scene, report
+
+
+def _id_order(pid: str) -> tuple[int, int]:
+    tail = pid.split("-", 1)[1]
+    return (1, int(tail[5:])) if tail.startswith("track") else (0, int(tail))
+
+
+def _holders(selection: ev.EventSelection | None, tr: Tracking, game: ev.GameName, pp: str,
+             right: bool, clock: ev.PowerPlayClock | None,
+             players: dict[str, tuple[str, int, bool]], shots: list[tuple[int, int]], first: int,
+             n_all: int, opt: ImportOptions, att_ids: list[str], att: np.ndarray, k0: int,
+             k1: int) -> tuple[list[str | None], list[float], int]:
+    """Puck holder id per selected frame, the per-shot event delays, frames without the holder."""
+    n = k1 - k0 + 1
+    if selection is None or clock is None:
+        return [None] * n, [], 0
+    shot_list = shots or [(first, first + n_all - 1)]
+    delays = ev.shot_delays(selection, COORDS.event_to_tracking, right, shot_list,
+                            clock.stoppage, tr.frame, tr.x_ft, tr.y_ft, opt.fps)
+    timed = []
+    for e in selection.events:
+        i = max([j for j, (a, _) in enumerate(shot_list)
+                 if ev.event_frame(e.t, delays[j], opt.fps) >= a] or [0])
+        timed.append((int(round(ev.event_frame(e.t, delays[i], opt.fps))) - first, e))
+    timed.sort(key=lambda te: te[0])
+    skater = {name: team == pp and not g for name, (team, _, g) in players.items()}
+    names = ev.holder_intervals(timed, pp, skater, n_all, opt.fps, opt.pass_speed)[k0:k1 + 1]
+    code = team_code(pp)
+    out: list[str | None] = []
+    unavailable = 0
+    for k, name in enumerate(names):
+        pid = None if name is None else f"{code}-{players[name][1]}"
+        if pid is not None and (pid not in att_ids
+                                or not np.isfinite(att[k, att_ids.index(pid), 0])):
+            unavailable += 1
+            pid = None
+        out.append(pid)
+    return out, delays, unavailable
+
+
+@dataclass(frozen=True)
+class PowerPlayInfo:
+    """One importable power play of a data folder (for the CLI's listing)."""
+
+    game: str
+    path: Path
+    period: int
+    pp_number: int
+    pp_team: str | None
+    pk_team: str | None
+    duration: float | None
+
+
+def list_power_plays(data_dir: str | Path) -> list[PowerPlayInfo]:
+    """The power plays in ``data_dir`` (the official layout: one folder per game), sorted.
+
+    The power-play team comes from the play-by-play (``pxp_*.csv``) and the duration from
+    pp_info.csv (video seconds) when those files are there, else they are None.
+    """
+    root = Path(data_dir)
+    if not root.is_dir():
+        raise DataError(f"{root}: not a folder; allowed: the Big Data Cup data folder (game "
+                        f"folders, pp_info.csv, pxp_*.csv)")
+    info = root / "pp_info.csv"
+    pxp = sorted(root.glob("pxp_*.csv"))
+    out = []
+    for f in sorted(root.glob("*/*.csv")):
+        if f.name.startswith("videoShotsInfo_") or f.stem.endswith(" roster"):
+            continue
+        try:
+            game = ev.parse_game_name(f)
+        except DataError:
+            continue
+        clock = ev.read_pp_info(info, game) if info.is_file() else None
+        team = sel = None
+        if pxp and clock is not None:
+            sel = ev.read_events(pxp[0], game, clock)
+            team = sel.pp_team
+        other = None if team is None else (game.home if team == game.away else game.away)
+        out.append(PowerPlayInfo(game.game, f, game.period, game.pp_number, team, other,
+                                 None if clock is None else clock.video_span))
+    return out
