@@ -43,6 +43,7 @@ import numpy as np
 
 from controllers.params import CbfSolver
 
+D_MIN, D_MAX = 1e-6, 1e6  # allowed minor axis d, metres (the paper's d = 0.01)
 # The speed limit inside the QP is a regular polygon inscribed in the disc of radius vmax.
 POLYGON_SIDES = 32
 _ANG = 2.0 * np.pi * np.arange(POLYGON_SIDES) / POLYGON_SIDES
@@ -114,6 +115,14 @@ def _positive(name: str, value: float) -> float:
     return v
 
 
+def _width(d: float) -> float:
+    """The minor axis d, limited to [D_MIN, D_MAX] metres so that 1/(d/2)² stays a normal float."""
+    v = float(d)
+    if not D_MIN <= v <= D_MAX:  # also rejects NaN
+        raise ValueError(f"cbf: d must be in [{D_MIN:g}, {D_MAX:g}] m, got {d!r}")
+    return v
+
+
 def _frame(
     x1: float, y1: float, x2: float, y2: float, d: float
 ) -> tuple[float, float, float, float, float, bool]:
@@ -153,7 +162,7 @@ def _grads(X: Vec, X1: Vec, X2: Vec, d: float) -> tuple[float, Vec, Vec, Vec, fl
 
 def ellipse(X1: np.ndarray, X2: np.ndarray, d: float) -> Ellipse:
     """The ellipse with vertices X1, X2 and minor axis d (eqs. 32-36; length floored at d)."""
-    x1, x2, d = _vec("X1", X1), _vec("X2", X2), _positive("d", d)
+    x1, x2, d = _vec("X1", X1), _vec("X2", X2), _width(d)
     xo, yo, length, c, s, _ = _frame(x1[0], x1[1], x2[0], x2[1], d)
     ia, ib = 4.0 / (length * length), 4.0 / (d * d)
     off = c * s * (ia - ib)
@@ -166,14 +175,14 @@ def ellipse(X1: np.ndarray, X2: np.ndarray, d: float) -> Ellipse:
 
 def h(X: np.ndarray, X1: np.ndarray, X2: np.ndarray, d: float) -> float:
     """Eq. 31: ``h = 1 − (X − X_o)ᵀ P (X − X_o)``; ≥ 0 inside the ellipse between X1 and X2."""
-    return _h_and_parts(_vec("X", X), _vec("X1", X1), _vec("X2", X2), _positive("d", d))[0]
+    return _h_and_parts(_vec("X", X), _vec("X1", X1), _vec("X2", X2), _width(d))[0]
 
 
 def grad_h(
     X: np.ndarray, X1: np.ndarray, X2: np.ndarray, d: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """∂h/∂X, ∂h/∂X1, ∂h/∂X2 of eq. 31, each (2,), as derived in the module docstring."""
-    _, gx, g1, g2, _ = _grads(_vec("X", X), _vec("X1", X1), _vec("X2", X2), _positive("d", d))
+    _, gx, g1, g2, _ = _grads(_vec("X", X), _vec("X1", X1), _vec("X2", X2), _width(d))
     return np.array(gx), np.array(g1), np.array(g2)
 
 
@@ -284,11 +293,11 @@ def cbf_filter(
     ux, uy = _vec("u_nom", u_nom)
     x, x1, x2 = _vec("X", X), _vec("X1", X1), _vec("X2", X2)
     v1, v2 = _vec("V1", V1), _vec("V2", V2)
-    dd, gamma = _positive("d", d), _positive("alpha_gain", alpha_gain)
+    dd, gamma = _width(d), _positive("alpha_gain", alpha_gain)
     vm = None if vmax is None else _positive("vmax", vmax)
     ax, ay, bh, usable, hv, big_b = _row(x, x1, x2, v1, v2, dd, gamma)
     viol = bh - (ax * ux + ay * uy)
-    active = usable and viol > 0.0
+    active = viol > 0.0  # without a usable row, viol is B itself
 
     def done(u: np.ndarray, failed: bool) -> CbfResult:
         if vm is not None:
@@ -339,7 +348,7 @@ def cbf_slack(
         _vec("X2", X2),
         _vec("V1", V1),
         _vec("V2", V2),
-        _positive("d", d),
+        _width(d),
         _positive("alpha_gain", alpha_gain),
     )
     return ax * uu[0] + ay * uu[1] - bh if usable else -big_b

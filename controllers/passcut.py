@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from controllers.cbf import h
+from controllers.cbf import D_MAX, D_MIN, h
 
 
 def _points(name: str, value: np.ndarray) -> np.ndarray:
@@ -70,8 +70,8 @@ def pair_passcut(
     g = np.asarray(goal, dtype=float)
     if g.shape != (2,) or not np.all(np.isfinite(g)):
         raise ValueError(f"pair_passcut: goal must be a finite (2,) point, got {goal!r}")
-    if not (math.isfinite(float(d)) and float(d) > 0.0):
-        raise ValueError(f"pair_passcut: d must be a finite number > 0, got {d!r}")
+    if not D_MIN <= float(d) <= D_MAX:
+        raise ValueError(f"pair_passcut: d must be in [{D_MIN:g}, {D_MAX:g}] m, got {d!r}")
     if puck_holder is None:
         return []
     if isinstance(puck_holder, bool) or not 0 <= int(puck_holder) < len(A_pos):

@@ -230,6 +230,7 @@ def test_defender_at_the_centre_keeps_u_nom():
     ("kwargs", "match"),
     [
         ({"d": 0.0}, "d must be"),
+        ({"d": 1e-9}, "d must be"),
         ({"d": float("nan")}, "d must be"),
         ({"X": v(np.nan, 1)}, "X must be"),
         ({"V1": np.zeros(3)}, "V1 must be"),
