@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -347,12 +348,25 @@ def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
     near = (~off) & (dist < 0.05)
     xy[near] = rink.clamp_inside(xy[near], 0.05)
     xy[off] = np.nan
-    goalies = _goalie_tracks(tr, xy, rink, players, {pk: True, pp: False})
     first = int(tr.frame.min())
     n_all = int(tr.frame.max()) - first + 1
     shot = np.full(n_all, -1)
     for i, (a, b) in enumerate(shots or [(first, first + n_all - 1)]):
         shot[max(0, a - first):max(0, b - first + 1)] = i
+    # track ids restart with every video shot: a track is (track_id, team, jersey, shot)
+    keys = list(zip(tr.track.tolist(), tr.team.tolist(), tr.jersey.tolist(),
+                    shot[tr.frame - first].tolist(), strict=True))
+    uniq = sorted(set(keys), key=lambda t: (t[3], t[0], t[1], t[2]))
+    index = {key: n for n, key in enumerate(uniq)}
+    reused = Counter(key[0] for key in uniq)
+    seen: Counter[int] = Counter()
+    label = {}
+    for key in uniq:
+        seen[key[0]] += 1
+        label[index[key]] = (f"{key[0]}" if reused[key[0]] == 1 else f"{key[0]}.{seen[key[0]]}")
+    tr = Tracking(tr.path, tr.frame, np.array([index[key] for key in keys]), tr.team, tr.jersey,
+                  tr.x_ft, tr.y_ft)
+    goalies = _goalie_tracks(tr, xy, rink, players, {pk: True, pp: False})
     k0 = 0 if start is None else int(math.ceil(start * opt.fps - 1e-9))
     k1 = n_all - 1 if end is None else min(n_all - 1, int(math.floor(end * opt.fps + 1e-9)))
     if k0 > k1:
@@ -364,7 +378,7 @@ def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
     goalie = np.full((n_all, 2), np.nan)
     track_len = {int(t): int(c) for t, c in zip(*np.unique(tr.track, return_counts=True),
                                                 strict=True)}
-    ident = [f"{team_code(t)}-{j}" if j != NO_JERSEY else f"{team_code(t)}-track{k}"
+    ident = [f"{team_code(t)}-{j}" if j != NO_JERSEY else f"{team_code(t)}-track{label[k]}"
              for t, j, k in zip(tr.team, tr.jersey, tr.track, strict=True)]
     by_id: dict[tuple[str, str], list[int]] = {}
     for i, pid in enumerate(ident):
@@ -430,9 +444,9 @@ def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
     return scene, report
 
 
-def _id_order(pid: str) -> tuple[int, int]:
+def _id_order(pid: str) -> tuple[int, float]:
     tail = pid.split("-", 1)[1]
-    return (1, int(tail[5:])) if tail.startswith("track") else (0, int(tail))
+    return (1, float(tail[5:])) if tail.startswith("track") else (0, float(tail))
 
 
 def _holders(selection: ev.EventSelection | None, tr: Tracking, game: ev.GameName, pp: str,

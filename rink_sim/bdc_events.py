@@ -5,11 +5,12 @@ tracking CSV itself. Rules (full text in docs/bdc-import.md):
 
 * **Game and teams.** A tracking file is named
   ``<YYYY-MM-DD> <AWAY> at <HOME> P<period> PP<n>.csv``; the play-by-play row of a team carries
-  ``venue`` home/away and the date as ``d/m/yyyy``, so the tracking team names map onto the play-by-play teams through the venue (no alias table).
+  ``venue`` home/away and the date as ``d/m/yyyy``, so the tracking team names map onto the
+  play-by-play teams through the venue (no alias table).
 * **Clock.** Frame ids count video frames at 30 fps from the start of the power play (the clip
   starts at ``start_video_clock_seconds``); the game clock counts down, so an event at clock ``c``
   is ``start_game_clock_seconds − c`` seconds into the clip while the clock runs. Stoppages inside
-  the clip add a per-video-shot delay, estimated in :mod:`rink_sim.bdc` from the data.
+  the clip add a per-video-shot delay, estimated from the data (:func:`shot_delays`).
 * **Power-play team.** Each event's ``situation_type`` "a on b" is seen from its team: a > b votes
   for that team, a < b for the opponent; the majority has the power play, and the minority count b
   of the votes is the number of penalty-killing skaters.
