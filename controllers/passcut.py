@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from controllers.cbf import D_MAX, D_MIN, h
+from controllers.cbf import D_MAX, D_MIN, _h_and_parts
 
 
 def _points(name: str, value: np.ndarray) -> np.ndarray:
@@ -37,8 +37,9 @@ def _mask(name: str, value: np.ndarray, count: int) -> np.ndarray:
 
 
 def _finite_rows(name: str, arr: np.ndarray, rows: list[int]) -> None:
-    bad = [i for i in rows if not np.all(np.isfinite(arr[i]))]
-    if bad:
+    ok = np.isfinite(arr[rows]).all(axis=1)
+    if not ok.all():
+        bad = [r for r, good in zip(rows, ok.tolist(), strict=True) if not good]
         raise ValueError(
             f"pair_passcut: {name} rows {bad} take part in the pairing but are not finite: "
             f"{arr[bad].tolist()}"
@@ -80,8 +81,8 @@ def pair_passcut(
             f"[0, {len(A_pos)}), got {puck_holder!r}"
         )
     pu = int(puck_holder)
-    receivers = [i for i in range(len(A_pos)) if in_a[i] and i != pu]
-    free = [j for j in range(len(D_pos)) if in_d[j]]
+    receivers = [i for i in np.flatnonzero(in_a).tolist() if i != pu]
+    free = np.flatnonzero(in_d).tolist()
     if not receivers or not free:
         return []
     _finite_rows("attackers", A_pos, [*receivers, pu])
@@ -89,14 +90,17 @@ def pair_passcut(
     # closest to the goal first; equal distances keep ascending index (stable sort)
     dist = np.hypot(A_pos[receivers, 0] - g[0], A_pos[receivers, 1] - g[1])
     order = [receivers[k] for k in np.argsort(dist, kind="stable")]
-    holder = A_pos[pu]
+    # plain floats from here: the rows are validated, and eq. 31 is evaluated |O|·|D| times
+    a_xy, d_xy = A_pos.tolist(), D_pos.tolist()
+    holder, width = (a_xy[pu][0], a_xy[pu][1]), float(d)
     pairs: list[tuple[int, int]] = []
     for i in order:
         if not free:
             break
+        receiver = (a_xy[i][0], a_xy[i][1])
         best_j, best_h = free[0], -math.inf
         for j in free:  # ascending: a strictly larger h is needed to replace a lower index
-            hj = h(D_pos[j], A_pos[i], holder, d)
+            hj = _h_and_parts((d_xy[j][0], d_xy[j][1]), receiver, holder, width)[0]
             if hj > best_h:
                 best_j, best_h = j, hj
         pairs.append((best_j, i))
