@@ -66,8 +66,8 @@ def _show(v: Any) -> str:
 
 
 def _type_name(v: Any) -> str:
-    return {dict: "object", list: "list", str: "string", bool: "boolean",
-            type(None): "null"}.get(type(v), type(v).__name__)
+    return {dict: "object", list: "list", str: "string", bool: "boolean", int: "number",
+            float: "number", type(None): "null"}.get(type(v), type(v).__name__)
 
 
 def _is_num(v: Any) -> bool:
@@ -207,8 +207,9 @@ def _check_on_ice(src: _Src, rink: Rink, items: list[_OnIce], fps: float) -> Non
         if not bad.size:
             continue
         i = int(bad[0])
-        feet = (np.all(_board_distance(rink, every * FOOT) >= -BOARD_TOL)
-                and (every[:, 0].max() > 2 * rink.length or every[:, 1].max() > 2 * rink.width))
+        # a unit mix-up moves most points off the ice and scaling by one foot brings all back
+        feet = (np.mean(_board_distance(rink, every) < -BOARD_TOL) >= 0.25
+                and np.all(_board_distance(rink, every * FOOT) >= -BOARD_TOL))
         hint = (" — looks like feet? the positions fit the rink after × 0.3048; give metres"
                 if feet else "")
         name = f"{field}.x[{i}], {field}.y[{i}]" if frames is not None else f"{field}[{i}]"
