@@ -362,7 +362,7 @@ class World:
             pos[i] = tuple(body.position)
         safe = self.rink.clamp_inside(pos, self._safe_margin)
         moved = np.flatnonzero(np.any(safe != pos, axis=1))
-        for i in moved:
+        for i in moved.tolist():
             body = self.defender_bodies[i]
             out = pos[i] - safe[i]
             normal = out / np.hypot(*out)
