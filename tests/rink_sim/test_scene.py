@@ -369,3 +369,11 @@ def test_committed_built_ins_match_the_generator(tmp_path: Path) -> None:
     root = resources.files("scenes")
     for name in BUILT_INS:
         assert (tmp_path / f"{name}.json").read_bytes() == (root / f"{name}.json").read_bytes()
+
+
+def test_the_documented_example_is_a_valid_scene() -> None:
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "scene-format.md").read_text("utf-8")
+    example = doc.split("```json", 1)[1].split("```", 1)[0]
+    s = scene_from_dict(json.loads(example), "docs/scene-format.md")
+    assert s.n_frames == 4 and np.isnan(s.attackers[2, 1, 0])
+    assert s.puck_holder == ("A1", None, None, "A2")
