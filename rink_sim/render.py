@@ -1,0 +1,378 @@
+"""Off-screen renderer: one :class:`~rink_sim.frames.TraceFrame` in, one RGB video frame out.
+
+The renderer reads frames; it never touches the physics (no pymunk here). It draws, back to front:
+
+1. the static layers (:mod:`rink_sim.render_rink`, pre-rendered once): ice, house area Y, markings;
+2. the density φ of the frame (paper eqs. 22-30) as a translucent heatmap over the ice where φ
+   lives (x <= the half line), with the markings laid back on top of it;
+3. the Voronoi cell edges of the defenders (eq. 5), the pass-cut lanes puck holder -> receiver with
+   the CBF ellipse of each paired defender (eqs. 31-36, Alg. 2), short trails, the recorded
+   defenders as hollow dashed "ghosts", velocity arrows, the players (defenders blue, puck holder
+   orange, other attackers red: the paper's colours, §6) with their ids, and the puck;
+4. the clock in the title bar (scene name, p and the legend are static).
+
+Dynamic vector graphics are drawn at twice the frame size and box-filtered down (``antialias``);
+``benchmarks/bench_render.py`` measures what that costs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from PIL import Image, ImageChops, ImageDraw
+
+from controllers.geometry import GridLayout
+from rink_sim import render_style as st
+from rink_sim.errors import ConfigError
+from rink_sim.render_geometry import (
+    Layout,
+    PixelTransform,
+    arrow_polygon,
+    ellipse_polygon,
+    make_layout,
+    voronoi_cells,
+    voronoi_edges,
+)
+from rink_sim.render_overlay import draw_bars, draw_clock
+from rink_sim.render_rink import StaticLayers, build_static_layers
+from rink_sim.rink import Rink
+
+PHI_BLOCK = 10
+"""Block size of the controller's density grid (``DensityGrid(block=10)``, its default)."""
+
+if TYPE_CHECKING:
+    from controllers.geometry import DensityGeometry
+    from rink_sim.frames import TraceFrame
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """What to draw and how big. Every layer can be switched off.
+
+    Attributes:
+        width: frame width in pixels, a multiple of 16 (the height follows from the rink).
+        heatmap: draw the density φ (needs ``TraceFrame.phi``; frames without it show none).
+        voronoi: draw the defenders' Voronoi cell edges.
+        house: tint and outline the house area Y.
+        markings: draw the ice markings (off gives plain ice, e.g. for tests).
+        passcut: draw the pass-cut lanes and CBF ellipses.
+        trail_seconds: length of the players' trails [s]; 0 switches them off.
+        arrows: draw velocity arrows.
+        arrow_seconds: an arrow shows where the player would be after this many seconds [s].
+        ghosts: draw the recorded defenders (when the scene has them).
+        ids: write the player ids.
+        legend: draw the legend bar.
+        antialias: draw the dynamic layer at 2× and shrink it (smooth edges, costs time).
+        lane_min_width: the drawn CBF ellipse is at least this wide [m]; the paper's d = 0.01 m
+            would be invisible.
+    """
+
+    width: int = 1280
+    heatmap: bool = True
+    voronoi: bool = True
+    house: bool = True
+    markings: bool = True
+    passcut: bool = True
+    trail_seconds: float = 1.5
+    arrows: bool = True
+    arrow_seconds: float = 1.0
+    ghosts: bool = True
+    ids: bool = True
+    legend: bool = True
+    antialias: bool = True
+    lane_min_width: float = 0.7
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.width, int) or self.width % 16 or not 320 <= self.width <= 7680:
+            raise ConfigError(
+                f"render width: got {self.width!r}; allowed: a multiple of 16 in [320, 7680]"
+            )
+        for name in ("trail_seconds", "arrow_seconds", "lane_min_width"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigError(f"render option {name}: got {v!r}; allowed: a number >= 0")
+
+
+class Renderer:
+    """Renders frames of one run. Construction pre-renders the static layers; ``render`` is cheap.
+
+    Args:
+        rink: the rink (size, outline, markings).
+        options: what to draw.
+        scene_name: shown in the title bar.
+        p: the house-area gain of the run (paper eq. 28), shown in the title bar.
+        geometry: the paper's density constants mapped onto ``rink`` (its ``in_house`` outlines Y);
+            None skips the house area.
+        phi_layout: the grid ``TraceFrame.phi`` lies on (default: the one
+            ``controllers.density.DensityGrid`` builds for this rink with spacing ``grid``).
+        grid: the controller's density grid spacing [m] (``Params.grid``).
+        cbf_d: the CBF ellipse's minor axis d [m] (``Params.d``).
+    """
+
+    def __init__(self, rink: Rink, options: RenderOptions | None = None, scene_name: str = "",
+                 p: float | None = None, geometry: DensityGeometry | None = None, *,
+                 phi_layout: GridLayout | None = None, grid: float = 0.1,
+                 cbf_d: float = 0.01) -> None:
+        self.rink = rink
+        self.options = options if options is not None else RenderOptions()
+        self.scene_name = scene_name
+        self.p = p
+        self.cbf_d = cbf_d
+        self.layout: Layout = make_layout(rink.length, rink.width, self.options.width)
+        opts = self.options
+        half_x = geometry.half_x if geometry is not None else rink.half_x
+        if phi_layout is None:
+            lo, hi = rink.outline.min(axis=0), rink.outline.max(axis=0)
+            phi_layout = GridLayout.covering(lo[0], half_x, lo[1], hi[1], grid, PHI_BLOCK)
+        self.phi_layout = phi_layout
+        in_house = geometry.in_house if geometry is not None else None
+        self._static: StaticLayers = build_static_layers(rink, self.layout, in_house,
+                                                         house_visible=opts.house)
+        self._ss = 2 if opts.antialias else 1
+        u = self.layout.unit * self._ss
+        r = 10.5 * u
+        self._sprites = {
+            "def": st.disc_sprite(r, st.DEFENDER, (255, 255, 255), 2.0 * u, st.BOARDS, 1.0 * u),
+            "puck_holder": st.disc_sprite(r, st.PUCK_HOLDER, (255, 255, 255), 2.0 * u, st.BOARDS,
+                                          1.0 * u),
+            "att": st.disc_sprite(r, st.ATTACKER, (255, 255, 255), 2.0 * u, st.BOARDS, 1.0 * u),
+            "ghost": st.disc_sprite(r * 0.95, None, st.GHOST, 2.2 * u, dashed=True),
+            "puck": st.disc_sprite(4.0 * u, st.PUCK, (255, 255, 255), 1.2 * u),
+        }
+        self._radius = r
+        self._id_font = st.font(max(6, int(round(10.5 * u))), bold=True)
+        self._lut = np.array(st.phi_colormap(), dtype=np.uint8).ravel().tolist()
+        self._alpha_lut = st.phi_alpha().tolist()
+        self._backgrounds: dict[bool, Image.Image] = {}
+        x_lo, x_hi, y_lo, y_hi = phi_layout.extent
+        lo_px = self.transform.to_px(np.array([x_lo, y_lo]))
+        hi_px = self.transform.to_px(np.array([x_hi, y_hi]))
+        self._heat_box = (int(round(lo_px[0])), int(round(hi_px[1])), int(round(hi_px[0])),
+                          int(round(lo_px[1])))
+        keep = self._static.ice_mask
+        if opts.markings:
+            keep = ImageChops.multiply(keep, ImageChops.invert(self._static.marks_alpha))
+        self._heat_keep = keep.crop(self._heat_box)
+
+    # ------------------------------------------------------------------ public
+    @property
+    def size(self) -> tuple[int, int]:
+        """Frame size ``(width, height)`` in pixels, both multiples of 16."""
+        return (self.layout.width, self.layout.height)
+
+    @property
+    def transform(self) -> PixelTransform:
+        """The rink -> frame pixel transform (y up on screen)."""
+        return self.layout.transform
+
+    def render(self, frame: TraceFrame, history: Sequence[TraceFrame] = ()) -> np.ndarray:
+        """Draw ``frame``; ``history`` holds earlier frames (oldest first) for the trails.
+
+        Returns an (H, W, 3) uint8 array.
+        """
+        opts = self.options
+        img = self._background(frame.real_def_pos is not None and opts.ghosts).copy()
+        if opts.heatmap and frame.phi is not None:
+            self._paste_heatmap(img, np.asarray(frame.phi, dtype=float))
+        ss = self._ss
+        canvas = img.resize((img.width * ss, img.height * ss), Image.Resampling.NEAREST) \
+            if ss > 1 else img
+        self._draw_dynamic(canvas, frame, history)
+        if ss > 1:
+            canvas = canvas.reduce(ss)
+        draw_clock(canvas, self.layout, frame.t, frame.frame)
+        return np.asarray(canvas)
+
+    # ------------------------------------------------------------------ static
+    def _background(self, with_ghosts: bool) -> Image.Image:
+        if with_ghosts not in self._backgrounds:
+            base = (self._static.full if self.options.markings else self._static.plain).copy()
+            draw_bars(base, self.layout, self.options, self.scene_name, self.p, with_ghosts)
+            self._backgrounds[with_ghosts] = base
+        return self._backgrounds[with_ghosts]
+
+    # ------------------------------------------------------------------ heatmap
+    def _paste_heatmap(self, img: Image.Image, phi: np.ndarray) -> None:
+        """Blend the colourised φ (normalised by its peak) over the ice, under the markings."""
+        if phi.shape != self.phi_layout.shape:
+            raise ConfigError(
+                f"render: TraceFrame.phi has shape {phi.shape}; the renderer expects the density "
+                f"grid's {self.phi_layout.shape} (pass grid=params.grid or phi_layout to Renderer)"
+            )
+        peak = float(phi.max())
+        if not np.isfinite(peak):  # tolerate NaN / inf cells: they show as no density
+            phi = np.where(np.isfinite(phi), phi, 0.0)
+            peak = float(phi.max())
+        if not peak > 0:
+            return
+        box = self._heat_box
+        idx = (np.clip(phi[::-1], 0.0, peak) * (255.0 / peak)).astype(np.uint8)
+        big = Image.fromarray(idx, "L").resize((box[2] - box[0], box[3] - box[1]),
+                                                Image.Resampling.BILINEAR)
+        # opacity by density, zero off the ice and under the markings (which stay on top)
+        alpha = ImageChops.multiply(big.point(self._alpha_lut), self._heat_keep)
+        big.putpalette(self._lut)
+        img.paste(big.convert("RGB"), box, alpha)
+
+    # ------------------------------------------------------------------ dynamic
+    def _draw_dynamic(self, canvas: Image.Image, fr: TraceFrame,
+                      history: Sequence[TraceFrame]) -> None:
+        opts, ss = self.options, self._ss
+        tf = self.transform.scaled(ss)
+        u = self.layout.unit * ss
+        d = ImageDraw.Draw(canvas, "RGBA")
+        def_pos = np.asarray(fr.def_pos, dtype=float).reshape(-1, 2)
+        att_pos = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2)
+        att_ok = np.all(np.isfinite(att_pos), axis=1)
+        holder = fr.attacker_ids.index(fr.puck_holder) \
+            if fr.puck_holder in fr.attacker_ids else None
+        if holder is not None and not att_ok[holder]:
+            holder = None
+
+        if opts.voronoi and len(def_pos):
+            for a, b in voronoi_edges(voronoi_cells(def_pos, self.rink.outline)):
+                pa, pb = tf.to_px(np.array([a, b]))
+                d.line([tuple(pa), tuple(pb)], fill=(*st.VORONOI, 150),
+                       width=max(1, round(1.6 * u)))
+
+        if opts.passcut and holder is not None:
+            self._draw_passcut(d, tf, u, fr, def_pos, att_pos, att_ok, holder)
+
+        if opts.trail_seconds > 0 and history:
+            self._draw_trails(d, tf, u, fr, history)
+
+        if opts.ghosts and fr.real_def_pos is not None:
+            ghosts = np.asarray(fr.real_def_pos, dtype=float).reshape(-1, 2)
+            for q in tf.to_px(ghosts[np.all(np.isfinite(ghosts), axis=1)]):
+                self._sprites["ghost"].paste(canvas, (q[0], q[1]))
+
+        if opts.arrows:
+            vel_d = np.asarray(fr.def_vel, dtype=float).reshape(-1, 2)
+            vel_a = np.asarray(fr.att_vel, dtype=float).reshape(-1, 2)
+            for pos, vel, col in ((def_pos, vel_d, st.DEFENDER), (att_pos, vel_a, st.ATTACKER)):
+                for q, v in zip(pos, vel, strict=True):
+                    if np.all(np.isfinite(q)) and np.all(np.isfinite(v)):
+                        self._arrow(d, tf, u, q, v, col)
+
+        for i, q in enumerate(att_pos):
+            if att_ok[i]:
+                key = "puck_holder" if i == holder else "att"
+                self._player(canvas, d, tf, q, key, fr.attacker_ids[i])
+        for i, q in enumerate(def_pos):
+            if np.all(np.isfinite(q)):
+                self._player(canvas, d, tf, q, "def", fr.defender_ids[i])
+
+        if fr.puck is not None and np.all(np.isfinite(fr.puck)):
+            self._sprites["puck"].paste(canvas, tuple(tf.to_px(np.asarray(fr.puck, dtype=float))))
+
+    def _player(self, canvas: Image.Image, d: ImageDraw.ImageDraw, tf: PixelTransform,
+                q: np.ndarray, key: str, label: str) -> None:
+        c = tf.to_px(q)
+        self._sprites[key].paste(canvas, (c[0], c[1]))
+        if not self.options.ids:
+            return
+        text = str(label)
+        f = self._id_font
+        w = d.textlength(text, font=f)
+        if w <= 1.7 * self._radius:
+            d.text((c[0], c[1]), text, fill=(255, 255, 255, 255), font=f, anchor="mm")
+        else:  # long ids go in a tag above the disc
+            y = c[1] - self._radius - 2
+            d.text((c[0], y), text, fill=(*st.BOARDS, 255), font=f, anchor="md",
+                   stroke_width=max(1, round(self._radius / 6)), stroke_fill=(255, 255, 255, 230))
+
+    def _arrow(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, q: np.ndarray,
+               v: np.ndarray, colour: st.RGB) -> None:
+        speed = float(np.hypot(v[0], v[1]))
+        length_px = speed * self.options.arrow_seconds * tf.scale
+        if length_px < self._radius * 1.3:
+            return
+        a, b = tf.to_px(np.array([q, q + v * self.options.arrow_seconds]))
+        direction = (b - a) / np.hypot(*(b - a))
+        start = a + direction * self._radius * 0.9
+        head = arrow_polygon(start, b, 9.0 * u, 8.0 * u)
+        if head is None:
+            return
+        shaft_end = b - direction * 6.0 * u
+        d.line([tuple(start), tuple(shaft_end)], fill=(*colour, 220), width=max(1, round(2.4 * u)))
+        d.polygon([tuple(p) for p in head], fill=(*colour, 235))
+
+    def _draw_trails(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, fr: TraceFrame,
+                     history: Sequence[TraceFrame]) -> None:
+        t_min = fr.t - self.options.trail_seconds
+        recent = [h for h in history if t_min <= h.t < fr.t]
+        if not recent:
+            return
+        for ids, attr, colour in ((fr.defender_ids, "def_pos", st.DEFENDER),
+                                  (fr.attacker_ids, "att_pos", st.ATTACKER)):
+            for i, pid in enumerate(ids):
+                pts = []
+                for h in recent:
+                    h_ids = h.defender_ids if attr == "def_pos" else h.attacker_ids
+                    if pid in h_ids:
+                        pts.append(getattr(h, attr)[h_ids.index(pid)])
+                pts.append(getattr(fr, attr)[i])
+                self._trail(d, tf, u, np.asarray(pts, dtype=float), colour)
+
+    def _trail(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, pts: np.ndarray,
+               colour: st.RGB) -> None:
+        ok = np.all(np.isfinite(pts), axis=1)
+        if ok.sum() < 2:
+            return
+        px = tf.to_px(pts)
+        n = len(px)
+        chunks = 3
+        width = max(1, round(3.0 * u))
+        for k in range(chunks):  # older chunks fainter
+            lo, hi = (k * (n - 1)) // chunks, ((k + 1) * (n - 1)) // chunks + 1
+            seg = px[lo:hi][ok[lo:hi]]
+            if len(seg) >= 2:
+                alpha = int(30 + 120 * (k + 1) / chunks)
+                d.line([tuple(p) for p in seg], fill=(*colour, alpha), width=width)
+
+    def _draw_passcut(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, fr: TraceFrame,
+                      def_pos: np.ndarray, att_pos: np.ndarray, att_ok: np.ndarray,
+                      holder: int) -> None:
+        """Lane puck holder -> receiver, its CBF ellipse (eqs. 31-36) and a link to its defender."""
+        semi_minor = max(self.cbf_d, self.options.lane_min_width) / 2.0
+        x2 = att_pos[holder]
+        for i, target in enumerate(fr.passcut_target):
+            if target is None or target not in fr.attacker_ids:
+                continue
+            j = fr.attacker_ids.index(target)
+            if not att_ok[j] or not np.all(np.isfinite(def_pos[i])):
+                continue
+            x1 = att_pos[j]
+            poly = [tuple(p) for p in tf.to_px(ellipse_polygon(x1, x2, semi_minor))]
+            # fill, then the outline as a polyline: ImageDraw.polygon with a wide outline would
+            # allocate a frame-size mask per call
+            d.polygon(poly, fill=(*st.LANE, 60))
+            d.line([*poly, poly[0]], fill=(*st.LANE, 200), width=max(1, round(1.5 * u)))
+            a, b = tf.to_px(np.array([x2, x1]))
+            d.line([tuple(a), tuple(b)], fill=(*st.LANE, 230), width=max(1, round(2.0 * u)))
+            # dashed link from the defender to the nearest point of the lane
+            seg = x1 - x2
+            ll = float(seg @ seg)
+            s = 0.5 if ll < 1e-12 else float(np.clip((def_pos[i] - x2) @ seg / ll, 0.0, 1.0))
+            near = tf.to_px(x2 + s * seg)
+            _dashed(d, tf.to_px(def_pos[i]), near, (*st.LANE, 220), max(1, round(1.6 * u)),
+                    7.0 * u)
+
+
+def _dashed(d: ImageDraw.ImageDraw, a: np.ndarray, b: np.ndarray, fill: tuple[int, ...],
+            width: int, dash: float) -> None:
+    """A dashed line from ``a`` to ``b`` (pixel coordinates), dashes and gaps ``dash`` long."""
+    v = b - a
+    length = float(np.hypot(v[0], v[1]))
+    if length < 1e-9:
+        return
+    n = max(1, int(length // (2 * dash)))
+    step = v / length
+    for k in range(n + 1):
+        s0, s1 = 2 * k * dash, min(length, (2 * k + 1) * dash)
+        if s0 >= length:
+            break
+        d.line([tuple(a + step * s0), tuple(a + step * s1)], fill=fill, width=width)

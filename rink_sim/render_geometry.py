@@ -1,0 +1,217 @@
+"""Plane geometry of the renderer: the rink -> pixel transform, the frame layout, Voronoi cells.
+
+Pure numpy, no drawing. The one coordinate transform of the video lives here
+(:class:`PixelTransform`): rink metres (origin at the bottom-left corner of the rink's bounding box,
+x along the length, y across, docs/ARCHITECTURE.md) to continuous pixel coordinates of the frame
+(origin at the top-left corner of the image, pixel column ``i`` covering ``[i, i + 1)``, y down), so
+that rink y points *up* on screen and the defended goal is on the left.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PixelTransform:
+    """Rink metres -> frame pixels: ``px = x0 + s·x``, ``py = y0 − s·y`` (y up on screen).
+
+    Attributes:
+        scale: pixels per metre ``s``.
+        x0: pixel x of rink ``x = 0``.
+        y0: pixel y of rink ``y = 0`` (the bottom edge of the rink's bounding box).
+    """
+
+    scale: float
+    x0: float
+    y0: float
+
+    def to_px(self, xy: np.ndarray) -> np.ndarray:
+        """(..., 2) rink points [m] -> (..., 2) pixel coordinates (float)."""
+        q = np.asarray(xy, dtype=float)
+        out = np.empty_like(q)
+        out[..., 0] = self.x0 + self.scale * q[..., 0]
+        out[..., 1] = self.y0 - self.scale * q[..., 1]
+        return out
+
+    def to_rink(self, px: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`to_px`: (..., 2) pixel coordinates -> rink points [m]."""
+        q = np.asarray(px, dtype=float)
+        out = np.empty_like(q)
+        out[..., 0] = (q[..., 0] - self.x0) / self.scale
+        out[..., 1] = (self.y0 - q[..., 1]) / self.scale
+        return out
+
+    def scaled(self, factor: float) -> PixelTransform:
+        """The same mapping onto an image ``factor`` times larger (for supersampled drawing)."""
+        return PixelTransform(self.scale * factor, self.x0 * factor, self.y0 * factor)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where everything sits in a frame of ``width`` × ``height`` pixels (both multiples of 16).
+
+    Attributes:
+        width, height: frame size in pixels.
+        top: height of the title bar (scene, clock, p) at the top.
+        bottom: height of the legend bar at the bottom.
+        transform: rink -> pixel transform of the ice area between the bars.
+        unit: the size of one "design pixel" (``width / 1280``); line widths and fonts scale by it.
+    """
+
+    width: int
+    height: int
+    top: int
+    bottom: int
+    transform: PixelTransform
+    unit: float
+
+
+def make_layout(length: float, width_m: float, width_px: int) -> Layout:
+    """Fit a ``length`` × ``width_m`` rink into a frame ``width_px`` wide, with title and legend.
+
+    The rink fills the width minus a margin that leaves room for the boards; the height is rounded
+    up to a multiple of 16 and the slack is shared equally above and below the rink. At 1280 px a
+    paper rink (61 × 30 m) gives a 1280 × 720 frame.
+    """
+    unit = width_px / 1280.0
+    top = int(round(48 * unit))
+    bottom = int(round(44 * unit))
+    margin_x = 26 * unit
+    scale = (width_px - 2 * margin_x) / length
+    rink_h = width_m * scale
+    need = top + bottom + rink_h + 2 * 10 * unit
+    height = int(math.ceil(need / 16.0) * 16)
+    margin_y = (height - top - bottom - rink_h) / 2
+    y0 = top + margin_y + rink_h
+    return Layout(width_px, height, top, bottom, PixelTransform(scale, margin_x, y0), unit)
+
+
+# ---------------------------------------------------------------------------------------- Voronoi
+@dataclass(frozen=True)
+class Cell:
+    """A defender's Voronoi cell clipped to the ice (paper §2.1, eq. 5).
+
+    Attributes:
+        owner: index of the defender.
+        polygon: (K, 2) vertices [m], counter-clockwise (K may be 0 for an empty cell).
+        edge_owner: (K,) for the edge from vertex k to vertex k + 1, the index of the neighbouring
+            defender whose bisector it lies on, or −1 when it lies on the boards.
+    """
+
+    owner: int
+    polygon: np.ndarray
+    edge_owner: np.ndarray
+
+
+def _clip(poly: np.ndarray, labels: np.ndarray, n: np.ndarray, c: float, label: int
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Keep the part of convex ``poly`` where ``n·q <= c`` (Sutherland-Hodgman, one half-plane).
+
+    ``labels[k]`` names the edge k -> k+1; the new edge along the clip line gets ``label``.
+    """
+    k = len(poly)
+    if k == 0:
+        return poly, labels
+    side = poly @ n - c
+    inside = side <= 0
+    if inside.all():
+        return poly, labels
+    if not inside.any():
+        return np.empty((0, 2)), np.empty(0, dtype=int)
+    out: list[np.ndarray] = []
+    out_labels: list[int] = []
+    for i in range(k):
+        j = (i + 1) % k
+        a, b = poly[i], poly[j]
+        if inside[i]:
+            out.append(a)
+            if inside[j]:
+                out_labels.append(int(labels[i]))
+            else:  # leaving: the edge is cut, then the clip line starts
+                t = side[i] / (side[i] - side[j])
+                out_labels.append(int(labels[i]))
+                out.append(a + t * (b - a))
+                out_labels.append(label)
+        elif inside[j]:  # entering: the cut edge continues with its own label
+            t = side[i] / (side[i] - side[j])
+            out.append(a + t * (b - a))
+            out_labels.append(int(labels[i]))
+    return np.array(out), np.array(out_labels, dtype=int)
+
+
+def voronoi_cells(sites: np.ndarray, region: np.ndarray) -> list[Cell]:
+    """Voronoi cells of ``sites`` (n, 2) inside the convex polygon ``region`` (K, 2, CCW).
+
+    Cell i is ``region`` cut by the half-planes ``(q − (x_i + x_j)/2)·(x_j − x_i) <= 0`` for every
+    other site j — the points closer to x_i than to x_j. Coincident sites (closer than 1 mm) and
+    non-finite sites are skipped as neighbours. Cost O(n² K), cheap for the <= 10 defenders drawn.
+    """
+    pts = np.asarray(sites, dtype=float).reshape(-1, 2)
+    reg = np.asarray(region, dtype=float)
+    base_labels = -np.ones(len(reg), dtype=int)
+    cells = []
+    for i, xi in enumerate(pts):
+        poly, labels = reg, base_labels
+        if np.all(np.isfinite(xi)):
+            for j, xj in enumerate(pts):
+                if j == i or not np.all(np.isfinite(xj)):
+                    continue
+                n = xj - xi
+                if float(n @ n) < 1e-6:
+                    continue
+                poly, labels = _clip(poly, labels, n, float(n @ (xi + xj)) / 2.0, j)
+        else:
+            poly, labels = np.empty((0, 2)), np.empty(0, dtype=int)
+        cells.append(Cell(i, poly, labels))
+    return cells
+
+
+def voronoi_edges(cells: list[Cell]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The interior cell edges (between two defenders), each once, as (start, end) pairs [m]."""
+    edges = []
+    for cell in cells:
+        k = len(cell.polygon)
+        for e in range(k):
+            other = int(cell.edge_owner[e])
+            # boards (−1) are skipped; a shared edge is drawn once, by its lower id
+            if other > cell.owner:
+                edges.append((cell.polygon[e], cell.polygon[(e + 1) % k]))
+    return edges
+
+
+# ---------------------------------------------------------------------------------------- shapes
+def ellipse_polygon(x1: np.ndarray, x2: np.ndarray, semi_minor: float, n: int = 48) -> np.ndarray:
+    """The pass-cut ellipse of paper eqs. 31-36 as an (n, 2) polygon [m].
+
+    Centre ``X_o = (X1 + X2)/2``, semi-major ``l/2`` along ``X2 − X1`` (cos θ, sin θ from the
+    difference vector, eqs. 28-29, no arctan), semi-minor ``semi_minor``. A zero-length lane gives a
+    circle of radius ``semi_minor``.
+    """
+    a = np.asarray(x1, dtype=float)
+    b = np.asarray(x2, dtype=float)
+    diff = b - a
+    length = float(np.hypot(diff[0], diff[1]))
+    c, s = (diff / length) if length > 1e-12 else (1.0, 0.0)
+    semi_major = max(length / 2.0, semi_minor)
+    t = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    ex, ey = semi_major * np.cos(t), semi_minor * np.sin(t)
+    centre = (a + b) / 2.0
+    return np.column_stack([centre[0] + c * ex - s * ey, centre[1] + s * ex + c * ey])
+
+
+def arrow_polygon(tail: np.ndarray, head: np.ndarray, head_len: float, head_width: float
+                  ) -> np.ndarray | None:
+    """Triangle (3, 2) of an arrowhead pointing at ``head``; None for an arrow shorter than 1e-9."""
+    d = np.asarray(head, dtype=float) - np.asarray(tail, dtype=float)
+    length = float(np.hypot(d[0], d[1]))
+    if length < 1e-9:
+        return None
+    u = d / length
+    n = np.array([-u[1], u[0]])
+    hl = min(head_len, length)
+    base = head - u * hl
+    return np.array([head, base + n * head_width / 2, base - n * head_width / 2])
