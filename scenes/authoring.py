@@ -251,9 +251,9 @@ def check_authored(scene: Scene) -> None:
     gap = np.linalg.norm(p[:, :, None] - p[:, None, :], axis=-1)
     gap[:, np.arange(p.shape[1]), np.arange(p.shape[1])] = np.inf
     if gap.min() < MIN_GAP:
-        k, i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
-        raise ValueError(f"{scene.name}: {scene.attacker_ids[i]} and {scene.attacker_ids[j]} "
-                         f"{gap[k, i, j]:.2f} m apart at t = {k / scene.fps:.2f} s")
+        f, a, b = (int(v) for v in np.unravel_index(int(np.argmin(gap)), gap.shape))
+        raise ValueError(f"{scene.name}: {scene.attacker_ids[a]} and {scene.attacker_ids[b]} "
+                         f"{gap[f, a, b]:.2f} m apart at t = {f / scene.fps:.2f} s")
     frame = rink.goal_frames()[0]
     lo, hi = frame.min(axis=0) - GOAL_CLEARANCE, frame.max(axis=0) + GOAL_CLEARANCE
     inside = np.all((flat > lo) & (flat < hi), axis=1)
