@@ -1,0 +1,477 @@
+"""Evaluation metrics of a run, computed from its trace and its scene (issue 5; paper §7.4).
+
+The paper judged its formations by a coach's eye and asked for a systematic metric. Every metric
+here is computed per control frame from the trace's positions and summarised over the run
+(definitions and their rationale: docs/metrics.md). Distances are in metres on the rink, the same
+on every rink (they are not scaled by the density mapping).
+
+* **Coverage cost J** (eq. 3): ``J = sum_i integral_{C_i} |q - x_i|^2 phi(q) dq`` over the Voronoi
+  cells C_i of the simulated defenders (eq. 2), on the controller's own grid
+  (:class:`controllers.density.DensityGrid`, midpoint rule, cell area h^2, lowest index wins a
+  tie). phi is recomputed from the trace's attacker positions and puck holder with the run's
+  Params (from the sidecar) and the scene's smoothed velocities :meth:`Scene.attacker_velocities`
+  (absent -> 0), exactly what the simulation handed the controller; as a self-check the cells'
+  weighted centroids are compared with the trace's ``cent_x, cent_y`` (``centroid_check_m``).
+* **House protection**: the share of the house's phi-mass (house area Y, eqs. 25-27) lying within
+  :data:`HOUSE_RADIUS` = 2 m of a defender.
+* **Pass-lane blocking**: in frames with a puck holder and at least one in-house receiver (an
+  attacker in Y other than the holder), a receiver's lane -- the segment from holder to receiver,
+  endpoints included -- is blocked when a defender is within :data:`LANE_RADIUS` = 1 m of it.
+* **Goal-side positioning**: an attacker is covered goal-side when a defender lies within
+  :data:`GOAL_SIDE_RADIUS` = 1.5 m of the segment from the attacker to the density goal point
+  ``P_goal`` and strictly closer to ``P_goal`` than the attacker.
+* **Marking distance**: each attacker's distance to its nearest defender.
+* **Defenders in the house**: how many defenders stand in Y (the zone-ness measure of a p-sweep).
+* **Matched distance** (scenes with real defenders): per frame, the optimal assignment
+  (:func:`scipy.optimize.linear_sum_assignment`, Euclidean cost) between the simulated defenders
+  and the real skaters present; the mean of the matched pairs' distances.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from controllers.density import DensityGrid
+from controllers.params import Params
+from rink_sim.atomic import atomic_open
+from rink_sim.chart import Panel, save_chart
+from rink_sim.errors import DataError, SceneError
+from rink_sim.scene import Scene, load_scene
+from rink_sim.trace import Trace, read_trace
+
+HOUSE_RADIUS = 2.0
+"""House protection: phi-mass within this distance [m] of a defender counts as protected."""
+LANE_RADIUS = 1.0
+"""Pass-lane blocking: a defender within this distance [m] of the lane blocks it."""
+GOAL_SIDE_RADIUS = 1.5
+"""Goal-side positioning: a defender within this distance [m] of the attacker->goal segment."""
+
+PER_FRAME_COLUMNS: tuple[str, ...] = (
+    "frame", "t", "coverage_cost", "house_protection", "in_house_receivers", "lanes_blocked",
+    "goal_side_share", "marking_distance", "defenders_in_house", "matched_distance",
+)  # fmt: skip
+"""Columns of ``<stem>.metrics.csv``; empty cell = not defined in that frame."""
+
+
+# ---------------------------------------------------------------- per-frame geometry (pure)
+def segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of each of ``points`` (N, 2) to each closed segment ``a[j]``-``b[j]`` (M, 2).
+
+    Returns (N, M). A degenerate segment (``a == b``) is the point ``a``.
+    """
+    p = np.asarray(points, float).reshape(-1, 2)[:, None, :]
+    a = np.asarray(a, float).reshape(-1, 2)[None, :, :]
+    ab = np.asarray(b, float).reshape(-1, 2)[None, :, :] - a
+    den = np.sum(ab * ab, axis=2)
+    num = np.sum((p - a) * ab, axis=2)
+    t = np.clip(np.divide(num, den, out=np.zeros_like(num), where=den > 0), 0.0, 1.0)
+    return np.asarray(np.hypot(*np.moveaxis(p - a - t[..., None] * ab, 2, 0)))
+
+
+def lanes_blocked(defenders: np.ndarray, holder: np.ndarray, receivers: np.ndarray,
+                  radius: float = LANE_RADIUS) -> np.ndarray:
+    """(r,) bool: is the lane holder->receiver[j] within ``radius`` of some defender?"""
+    rec = np.asarray(receivers, float).reshape(-1, 2)
+    if len(rec) == 0:
+        return np.zeros(0, bool)
+    hold = np.broadcast_to(np.asarray(holder, float), rec.shape)
+    return np.asarray(np.any(segment_distance(defenders, hold, rec) <= radius, axis=0))
+
+
+def goal_side(defenders: np.ndarray, attackers: np.ndarray, goal: np.ndarray,
+              radius: float = GOAL_SIDE_RADIUS) -> np.ndarray:
+    """(m,) bool: has attacker j a defender within ``radius`` of the segment attacker->``goal``
+    that is strictly closer to ``goal`` than the attacker?"""
+    att = np.asarray(attackers, float).reshape(-1, 2)
+    d = np.asarray(defenders, float).reshape(-1, 2)
+    g = np.asarray(goal, float).reshape(1, 2)
+    near = segment_distance(d, att, np.broadcast_to(g, att.shape)) <= radius  # (n, m)
+    closer = np.hypot(*(d - g).T)[:, None] < np.hypot(*(att - g).T)[None, :]
+    return np.asarray(np.any(near & closer, axis=0))
+
+
+def nearest_distance(defenders: np.ndarray, attackers: np.ndarray) -> np.ndarray:
+    """(m,) distance of each attacker to its nearest defender."""
+    diff = np.asarray(attackers, float).reshape(-1, 1, 2) - np.asarray(defenders, float)[None]
+    return np.asarray(np.hypot(diff[..., 0], diff[..., 1]).min(axis=1))
+
+
+def matched_distance(simulated: np.ndarray, real: np.ndarray) -> float:
+    """Mean distance of the optimal assignment between ``simulated`` (n, 2) defenders and the real
+    skaters ``real`` (n_r, 2) whose rows are finite; NaN when no real skater is present."""
+    r = np.asarray(real, float).reshape(-1, 2)
+    r = r[np.all(np.isfinite(r), axis=1)]
+    if len(r) == 0:
+        return math.nan
+    diff = np.asarray(simulated, float)[:, None, :] - r[None, :, :]
+    cost = np.hypot(diff[..., 0], diff[..., 1])
+    rows, cols = linear_sum_assignment(cost)
+    return float(cost[rows, cols].mean())
+
+
+def coverage_terms(points: np.ndarray, mass: np.ndarray, defenders: np.ndarray
+                   ) -> tuple[float, np.ndarray, np.ndarray]:
+    """Eq. 3 on a grid: ``J = sum_q min_i |q - x_i|^2 * mass(q)`` with ``mass = phi * h^2``.
+
+    Also returns each grid point's nearest distance^2 and owner (lowest index on a tie, eq. 2).
+    """
+    d = np.asarray(defenders, float)
+    best = np.full(len(points), np.inf)
+    owner = np.zeros(len(points), np.intp)
+    for i, (dx, dy) in enumerate(d):
+        d2 = (points[:, 0] - dx) ** 2 + (points[:, 1] - dy) ** 2
+        better = d2 < best
+        best[better] = d2[better]
+        owner[better] = i
+    return float(np.dot(best, mass)), best, owner
+
+
+# ---------------------------------------------------------------- the trace as frame arrays
+@dataclass(frozen=True, eq=False)
+class _Frames:
+    frames: np.ndarray  # (K,) scene frame indices
+    t: np.ndarray  # (K,)
+    att: np.ndarray  # (K, m, 2), NaN where absent; columns in scene.attacker_ids order
+    holder: np.ndarray  # (K,) attacker column or -1
+    defenders: np.ndarray  # (K, n, 2)
+    cent: np.ndarray  # (K, n, 2) the controller's centroids as written in the trace
+
+
+def _frames(tr: Trace, scene: Scene) -> _Frames:
+    where = f"trace {str(tr.path)!r}"
+    frame, team, pid = tr["frame"], tr["team"], tr["player_id"]
+    if len(tr) == 0:
+        raise DataError(f"{where} has no rows; nothing to evaluate")
+    bad = sorted(set(team.tolist()) - {"attack", "defense"})
+    if bad:
+        raise DataError(f"{where}: column 'team' has {bad[0]!r}; allowed 'attack' or 'defense'")
+    frames = np.unique(frame)
+    if frames[0] < 0 or frames[-1] >= scene.n_frames:
+        raise DataError(f"{where}: frames {frames[0]}..{frames[-1]} do not fit scene "
+                        f"{scene.name!r} with {scene.n_frames} frames; pass the run's scene")
+    k = np.searchsorted(frames, frame)
+    xy = np.column_stack([tr["x"], tr["y"]])
+    col = {a: j for j, a in enumerate(scene.attacker_ids)}
+    is_att = team == "attack"
+    unknown = sorted(set(pid[is_att].tolist()) - set(col))
+    if unknown:
+        raise DataError(f"{where}: attacker {unknown[0]!r} is not in scene {scene.name!r} "
+                        f"(attackers {list(scene.attacker_ids)}); pass the run's scene")
+    att = np.full((len(frames), len(col), 2), np.nan)
+    jj = np.array([col[a] for a in pid[is_att]], np.intp)
+    att[k[is_att], jj] = xy[is_att]
+    holder = np.full(len(frames), -1, np.intp)
+    hp = is_att & (tr["has_puck"] == 1)
+    if len(np.unique(k[hp])) != np.count_nonzero(hp):
+        raise DataError(f"{where}: more than one attacker has has_puck = 1 in a frame")
+    holder[k[hp]] = np.array([col[a] for a in pid[hp]], np.intp)
+    is_def = ~is_att
+    ids = list(dict.fromkeys(pid[is_def].tolist()))
+    dcol = {d: i for i, d in enumerate(ids)}
+    counts = np.bincount(k[is_def], minlength=len(frames))
+    if not ids or np.any(counts != len(ids)):
+        f = int(frames[np.argmax(counts != len(ids))]) if ids else int(frames[0])
+        raise DataError(f"{where}: frame {f} does not have one row for each of the defenders "
+                        f"{ids}; a trace needs every defender in every frame")
+    di = np.array([dcol[d] for d in pid[is_def]], np.intp)
+    defenders = np.full((len(frames), len(ids), 2), np.nan)
+    defenders[k[is_def], di] = xy[is_def]
+    cent = np.full_like(defenders, np.nan)
+    cent[k[is_def], di] = np.column_stack([tr["cent_x"], tr["cent_y"]])[is_def]
+    t = np.zeros(len(frames))
+    t[k] = tr["t"]
+    return _Frames(frames, t, att, holder, defenders, cent)
+
+
+# ---------------------------------------------------------------- evaluation
+@dataclass(frozen=True, eq=False)
+class Metrics:
+    """A run's metrics: the summary, the per-frame series and the per-attacker figures.
+
+    Attributes:
+        trace_path: the trace evaluated. scene_name, p: the run's scene and house gain p.
+        summary: name -> value (NaN where undefined, e.g. no real defenders); see docs/metrics.md.
+        per_frame: :data:`PER_FRAME_COLUMNS` -> (K,) arrays (NaN where undefined in a frame).
+        per_attacker: attacker id -> {"marking_distance", "goal_side", "lane_blocked",
+            "frames_present"}.
+    """
+
+    trace_path: Path
+    scene_name: str
+    p: float
+    summary: dict[str, float]
+    per_frame: dict[str, np.ndarray]
+    per_attacker: dict[str, dict[str, float]]
+
+
+def _scene_for(tr: Trace) -> Scene:
+    meta = (tr.meta or {}).get("scene") or {}
+    tried = [v for v in (meta.get("source_path"), meta.get("name")) if v]
+    for ref in tried:
+        try:
+            return load_scene(ref)
+        except SceneError:
+            continue
+    raise DataError(f"trace {str(tr.path)!r}: cannot load its scene from the sidecar "
+                    f"(tried {tried or 'nothing: no sidecar'}); pass the scene (--scene NAME|PATH)")
+
+
+def _params_for(tr: Trace) -> Params:
+    raw = (tr.meta or {}).get("params")
+    if raw is None:
+        return Params()
+    try:
+        return Params.from_dict(raw)
+    except (TypeError, ValueError) as e:
+        raise DataError(f"trace sidecar of {str(tr.path)!r}: 'params' is invalid: {e}") from e
+
+
+def _mean(values: np.ndarray) -> float:
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if len(v) else math.nan
+
+
+def evaluate_trace(trace_path: str | Path, scene: Scene | None = None,
+                   params: Params | None = None) -> Metrics:
+    """Compute every metric of the trace at ``trace_path``.
+
+    ``scene`` defaults to the one the sidecar names (source path, then built-in name) and
+    ``params`` to the sidecar's (the paper's defaults without a sidecar). Raises DataError when
+    the trace does not fit the scene.
+    """
+    tr = read_trace(trace_path)
+    scn = scene if scene is not None else _scene_for(tr)
+    prm = params if params is not None else _params_for(tr)
+    fr = _frames(tr, scn)
+    rink = scn.rink
+    geom = rink.density_geometry()
+    grid = DensityGrid(rink.outline, prm, geom)
+    lay = grid.layout
+    pts = lay.points()
+    house = geom.in_house(pts)
+    vel = np.nan_to_num(scn.attacker_velocities(), nan=0.0)
+    goal = np.asarray(geom.goal)
+    real = scn.defenders_real
+    n_k, m = fr.att.shape[:2]
+    out = {c: np.full(n_k, np.nan) for c in PER_FRAME_COLUMNS}
+    out["frame"], out["t"] = fr.frames.astype(float), fr.t
+    near = np.full((n_k, m), np.nan)
+    covered = np.full((n_k, m), np.nan)
+    blocked = np.full((n_k, m), np.nan)
+    cent_err = 0.0
+    for k in range(n_k):
+        d = fr.defenders[k]
+        present = np.flatnonzero(np.all(np.isfinite(fr.att[k]), axis=1))
+        a = fr.att[k, present]
+        h = int(fr.holder[k])
+        h_idx = int(np.searchsorted(present, h)) if h >= 0 else None
+        phi = grid.phi(a, vel[fr.frames[k], present], h_idx).ravel().astype(float)
+        mass = phi * lay.cell_area
+        out["coverage_cost"][k], d2, owner = coverage_terms(pts, mass, d)
+        house_mass = mass[house].sum()
+        if house_mass > 0:
+            out["house_protection"][k] = mass[house & (d2 <= HOUSE_RADIUS**2)].sum() / house_mass
+        cell_mass = np.bincount(owner, mass, len(d))
+        for c, axis in ((0, pts[:, 0]), (1, pts[:, 1])):
+            cm = np.bincount(owner, mass * axis, len(d))
+            ok = (cell_mass > 0) & np.isfinite(fr.cent[k, :, c])
+            if np.any(ok):
+                cent_err = max(cent_err, float(np.abs(cm[ok] / cell_mass[ok]
+                                                      - fr.cent[k, ok, c]).max()))
+        out["defenders_in_house"][k] = np.count_nonzero(geom.in_house(d))
+        if len(present):
+            near[k, present] = nearest_distance(d, a)
+            covered[k, present] = goal_side(d, a, goal)
+            out["marking_distance"][k] = near[k, present].mean()
+            out["goal_side_share"][k] = covered[k, present].mean()
+        receivers = present[(present != h) & geom.in_house(a)] if h >= 0 else present[:0]
+        if len(receivers):
+            lanes = lanes_blocked(d, fr.att[k, h], fr.att[k, receivers])
+            blocked[k, receivers] = lanes
+            out["in_house_receivers"][k] = len(receivers)
+            out["lanes_blocked"][k] = np.count_nonzero(lanes)
+        if real is not None:
+            out["matched_distance"][k] = matched_distance(d, real[fr.frames[k]])
+    lane_frames = np.isfinite(out["in_house_receivers"])
+    summary = {
+        "frames": float(n_k),
+        "duration_s": float(fr.t[-1] - fr.t[0]),
+        "coverage_cost_mean": _mean(out["coverage_cost"]),
+        "coverage_cost_final": float(out["coverage_cost"][-1]),
+        "house_protection": _mean(out["house_protection"]),
+        "lane_frames": float(np.count_nonzero(lane_frames)),
+        "lane_block_all": _mean(out["lanes_blocked"][lane_frames]
+                                == out["in_house_receivers"][lane_frames])
+        if np.any(lane_frames) else math.nan,
+        "lane_block_rate": _ratio(out["lanes_blocked"], out["in_house_receivers"]),
+        "goal_side": _mean(covered),
+        "marking_distance": _mean(near),
+        "defenders_in_house": _mean(out["defenders_in_house"]),
+        "matched_distance": _mean(out["matched_distance"]),
+        "centroid_check_m": cent_err,
+    }
+    per_attacker = {
+        a: {"marking_distance": _mean(near[:, j]), "goal_side": _mean(covered[:, j]),
+            "lane_blocked": _mean(blocked[:, j]),
+            "frames_present": float(np.count_nonzero(np.isfinite(near[:, j])))}
+        for j, a in enumerate(scn.attacker_ids)
+    }
+    return Metrics(Path(trace_path), scn.name, prm.p, summary, out, per_attacker)
+
+
+def _ratio(num: np.ndarray, den: np.ndarray) -> float:
+    ok = np.isfinite(num) & np.isfinite(den)
+    total = float(den[ok].sum())
+    return float(num[ok].sum()) / total if total > 0 else math.nan
+
+
+# ---------------------------------------------------------------- outputs
+def metrics_stem(trace_path: str | Path) -> Path:
+    """``renders/finland.trace.csv`` -> ``renders/finland`` (the metrics files' common stem)."""
+    p = Path(trace_path)
+    name = p.name
+    for suffix in (".csv", ".trace"):
+        name = name[: -len(suffix)] if name.endswith(suffix) else name
+    return p.with_name(name)
+
+
+def _num(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+def write_metrics(metrics: Metrics, stem: str | Path) -> list[Path]:
+    """Write ``<stem>.metrics.json`` (summary, per attacker, definitions), ``<stem>.metrics.csv``
+    (per frame, :data:`PER_FRAME_COLUMNS`) and, when real defenders were matched,
+    ``<stem>.matched.png``; each atomically. Returns the paths written."""
+    stem = Path(stem)
+    js, cs, png = (stem.with_name(stem.name + s) for s in (".metrics.json", ".metrics.csv",
+                                                             ".matched.png"))
+    doc: dict[str, Any] = {
+        "format": "rink_sim.metrics/1",
+        "trace": str(metrics.trace_path),
+        "scene": metrics.scene_name,
+        "p": metrics.p,
+        "radii_m": {"house_protection": HOUSE_RADIUS, "lane_blocking": LANE_RADIUS,
+                    "goal_side": GOAL_SIDE_RADIUS},
+        "summary": {k: _num(v) for k, v in metrics.summary.items()},
+        "per_attacker": {a: {k: _num(v) for k, v in d.items()}
+                         for a, d in metrics.per_attacker.items()},
+    }
+    with atomic_open(js, "w", what="metrics", encoding="utf-8") as fh:
+        json.dump(doc, fh, indent=2, sort_keys=True, allow_nan=False)
+        fh.write("\n")
+    with atomic_open(cs, "w", what="metrics", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(PER_FRAME_COLUMNS)
+        cols = [metrics.per_frame[c] for c in PER_FRAME_COLUMNS]
+        for row in zip(*cols, strict=True):
+            w.writerow([_cell(c, v) for c, v in zip(PER_FRAME_COLUMNS, row, strict=True)])
+    written = [js, cs]
+    md = metrics.per_frame["matched_distance"]
+    if np.any(np.isfinite(md)):
+        save_chart(png, [Panel(f"{metrics.scene_name}: simulated vs real defenders "
+                               f"(p = {metrics.p:g})", "time [s]",
+                               "mean matched distance [m]", metrics.per_frame["t"], md)])
+        written.append(png)
+    return written
+
+
+def _cell(column: str, v: float) -> str:
+    if not math.isfinite(v):
+        return ""
+    if column in ("frame", "in_house_receivers", "lanes_blocked", "defenders_in_house"):
+        return str(int(v))
+    return repr(float(v))
+
+
+SUMMARY_LABELS: tuple[tuple[str, str, str], ...] = (
+    ("coverage_cost_mean", "coverage cost J, mean (eq. 3)", "m^2"),
+    ("coverage_cost_final", "coverage cost J, last frame", "m^2"),
+    ("house_protection", f"house phi-mass within {HOUSE_RADIUS:g} m of a defender", "share"),
+    ("lane_block_rate", f"in-house lanes within {LANE_RADIUS:g} m of a defender", "share"),
+    ("lane_block_all", "lane frames with every in-house lane blocked", "share"),
+    ("lane_frames", "frames with a holder and an in-house receiver", "frames"),
+    ("goal_side", f"attackers with a defender goal-side ({GOAL_SIDE_RADIUS:g} m)", "share"),
+    ("marking_distance", "marking distance (nearest defender)", "m"),
+    ("defenders_in_house", "defenders in the house, mean", "count"),
+    ("matched_distance", "simulated vs real defenders, matched", "m"),
+    ("centroid_check_m", "self-check: |centroid - trace cent|, max", "m"),
+)
+"""(summary key, label, unit) in the order :func:`format_table` prints them."""
+
+
+def _fmt(v: float) -> str:
+    return "n/a" if not math.isfinite(v) else f"{v:.4g}" if abs(v) < 1e4 else f"{v:.0f}"
+
+
+def format_table(metrics: Metrics) -> str:
+    """The summary and the per-attacker figures as a plain aligned text table."""
+    s = metrics.summary
+    head = (f"metrics of {metrics.trace_path.name} (scene {metrics.scene_name}, p = {metrics.p:g}, "
+            f"{int(s['frames'])} frames, {s['duration_s']:.1f} s)")
+    rows = [(label, _fmt(s[key]), unit) for key, label, unit in SUMMARY_LABELS if key in s]
+    w0 = max(len(r[0]) for r in rows)
+    w1 = max(len(r[1]) for r in rows)
+    lines = [head] + [f"  {a:<{w0}}  {b:>{w1}}  {c}" for a, b, c in rows]
+    lines.append("")
+    lines.append(f"  {'attacker':<10}{'frames':>8}{'marking [m]':>13}{'goal-side':>11}"
+                 f"{'lane blocked':>14}")
+    for a, d in metrics.per_attacker.items():
+        lines.append(f"  {a:<10}{int(d['frames_present']):>8}{_fmt(d['marking_distance']):>13}"
+                     f"{_fmt(d['goal_side']):>11}{_fmt(d['lane_blocked']):>14}")
+    return "\n".join(lines)
+
+
+def evaluate_and_write(trace_path: str | Path, scene: Scene | None = None
+                       ) -> tuple[Metrics, list[Path]]:
+    """:func:`evaluate_trace`, then :func:`write_metrics` beside the trace."""
+    m = evaluate_trace(trace_path, scene)
+    return m, write_metrics(m, metrics_stem(trace_path))
+
+
+# ---------------------------------------------------------------- command line
+def add_evaluate_parser(sub: Any) -> argparse.ArgumentParser:
+    """Register ``evaluate TRACE [--scene S] [--no-write]`` on the CLI's subparsers."""
+    sp = sub.add_parser(
+        "evaluate", help="compute the evaluation metrics of a trace and print them as a table",
+        description="Compute the coverage cost J (paper eq. 3), house protection, pass-lane "
+        "blocking, goal-side positioning, marking distance, defenders in the house and, for "
+        "scenes with real defenders, the matched distance to them (docs/metrics.md). Writes "
+        "<stem>.metrics.json, <stem>.metrics.csv (per frame) and <stem>.matched.png beside the "
+        "trace.")
+    sp.add_argument("trace", type=Path, metavar="TRACE", help="a trace CSV written by `run`")
+    sp.add_argument("--scene", default=None, metavar="NAME|PATH",
+                    help="the run's scene (default: the one named in the trace's sidecar)")
+    sp.add_argument("--no-write", action="store_true", help="print the table only")
+    sp.set_defaults(func=cmd_evaluate)
+    return sp
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    scene = load_scene(args.scene) if args.scene else None
+    if args.no_write:
+        m, written = evaluate_trace(args.trace, scene), []
+    else:
+        m, written = evaluate_and_write(args.trace, scene)
+    print(format_table(m))
+    for path in written:
+        print(f"  wrote {path}")
+    return 0
+
+
+__all__ = [
+    "GOAL_SIDE_RADIUS", "HOUSE_RADIUS", "LANE_RADIUS", "PER_FRAME_COLUMNS", "Metrics",
+    "add_evaluate_parser", "coverage_terms", "evaluate_and_write", "evaluate_trace",
+    "format_table", "goal_side", "lanes_blocked", "matched_distance", "metrics_stem",
+    "nearest_distance", "segment_distance", "write_metrics",
+]
