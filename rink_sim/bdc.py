@@ -106,9 +106,11 @@ class BdcImportReport:
     clamped: int
     phantoms_dropped: int
     duplicates: int
+    team_relabelled: int
     holder_frames: int
     holder_unavailable_frames: int
     event_delays: tuple[float, ...]
+    direction_scores: tuple[float, float] | None = None
     pk_goalie: np.ndarray | None = field(default=None, repr=False)
 
     def summary(self) -> str:
@@ -124,7 +126,8 @@ class BdcImportReport:
                 f"{self.bridged_frames} frames, long gaps {self.long_gap_frames} frames, glitches "
                 f"{self.glitches}, off ice {self.off_ice_dropped} dropped / {self.clamped} "
                 f"clamped, phantom ids {self.phantoms_dropped}, duplicate detections "
-                f"{self.duplicates}; puck holder in {self.holder_frames} frames "
+                f"{self.duplicates}, team label corrected by roster for {self.team_relabelled} "
+                f"detections; puck holder in {self.holder_frames} frames "
                 f"({self.holder_unavailable_frames} frames without the holder tracked); event "
                 f"delays per video shot {list(self.event_delays)} s.")
 
@@ -334,13 +337,22 @@ def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
     order = np.argsort(tr.frame, kind="stable")
     tr = Tracking(tr.path, *(a[order] for a in (tr.frame, tr.track, tr.team, tr.jersey,
                                                 tr.x_ft, tr.y_ft)))
-    right, rule = (None, "")
+    right, rule, scores = None, "", None
     if selection is not None:
-        right, rule = ev.attack_direction(selection, COORDS.event_to_tracking, tr.frame,
+        right, rule, scores = ev.attack_direction(selection, COORDS.event_to_tracking, tr.frame,
                                           tr.x_ft, tr.y_ft, opt.fps)
     if right is None:  # no usable events: the power play is played in its attacking half
         share = float(np.mean(tr.x_ft > COORDS.length_ft / 2))
         right, rule = share > 0.5, f"where play happens ({share:.0%} of detections in the +x half)"
+    # a detected jersey missing from its team's roster but on the opponent's: the colour was misread
+    on_roster = {(t, j) for t, j, _ in players.values()}
+    other = {game.home: game.away, game.away: game.home}
+    relabel = np.array([j != NO_JERSEY and bool(on_roster) and (t, j) not in on_roster
+                        and (other[t], j) in on_roster for t, j in zip(tr.team, tr.jersey,
+                                                                          strict=True)], bool)
+    team = tr.team.copy()
+    team[relabel] = [other[t] for t in tr.team[relabel]]
+    tr = Tracking(tr.path, tr.frame, tr.track, team, tr.jersey, tr.x_ft, tr.y_ft)
     xy = COORDS.to_scene(tr.x_ft, tr.y_ft, right)
     # off-ice detections: dropped beyond opt.off_ice, else clamped onto the ice
     dist = rink.distance_to_boards(xy)
@@ -373,6 +385,7 @@ def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
         raise DataError(f"{tr.path}: empty selection start={start}, end={end}; allowed: "
                         f"0 <= start <= end <= {(n_all - 1) / opt.fps:g} s (the file's length)")
     counts = dict.fromkeys(("bridged", "long_gap", "glitches", "phantoms", "dup"), 0)
+    counts["relabelled"] = int(relabel.sum())
     tracks: dict[str, dict[str, np.ndarray]] = {pp: {}, pk: {}}
     interp_of: dict[str, np.ndarray] = {}
     goalie = np.full((n_all, 2), np.nan)
@@ -434,8 +447,9 @@ def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
         str(tr.path), str(ev_path) if ev_path else None, game.game, game.period,
         game.pp_number, pp, pk, bool(right), rule, first + k0, n_frames, tuple(ids_of[pp]),
         tuple(ids_of[pk]), counts["bridged"], counts["long_gap"], counts["glitches"],
-        int(off.sum()), int(near.sum()), counts["phantoms"], counts["dup"],
-        sum(h is not None for h in holder), n_unavail, tuple(delays), goalie[k0:k1 + 1])
+        int(off.sum()), int(near.sum()), counts["phantoms"], counts["dup"], counts["relabelled"],
+        sum(h is not None for h in holder), n_unavail, tuple(delays), scores,
+        goalie[k0:k1 + 1])
     name = re.sub(r"[^a-z0-9]+", "-", tr.path.stem.lower()).strip("-")
     scene = Scene(f"bdc-{name}", f"{game.game}, period {game.period}, power play "
                   f"{game.pp_number}: {pp} (attacking, 5) against {pk} ({n_def} penalty killers)",

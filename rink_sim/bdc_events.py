@@ -251,12 +251,12 @@ def holder_intervals(events: list[tuple[int, Event]], pp_team: str,
 
     1. A start event (Puck Recovery, Takeaway, Faceoff Win, Zone Entry) by a power-play skater P:
        P holds the puck from that frame on.
-    2. A release event (Play = pass, Shot, Dump In/Out) by a power-play skater P: P held the puck
-       since the previous event (at most 1 s back, since the event clock is whole seconds); after
-       it nobody holds the puck, except after a successful pass to a power-play skater R, who
-       holds it from ``frame + flight`` on, flight = pass length (event coordinates) / pass_speed
-       (15 m/s), at least one frame and never beyond the next event. A dumped zone entry counts
-       as a release.
+    2. A release event (Play = pass, Shot, Dump In/Out) by a power-play skater P: P holds the puck
+       in its frame and, if nobody held it, since the previous event (at most 1 s back: the event
+       clock has whole seconds); after it nobody holds the puck, except after a successful pass
+       to a power-play skater R, who holds it from ``frame + flight`` on, flight = pass length
+       (event coordinates) / pass_speed (15 m/s), at least one frame and never beyond the next
+       event. A dumped zone entry counts as a release.
     3. Any event of the penalty killers, or of the power play's goalie, or a Penalty Taken: nobody
        holds the puck from that frame on (the puck is theirs or play stops).
     Before the first event nobody holds the puck.
@@ -276,8 +276,9 @@ def holder_intervals(events: list[tuple[int, Event]], pp_team: str,
         released = ev.event in RELEASE_EVENTS or (ev.event == "Zone Entry"
                                                   and ev.event_type == "Dumped")
         if is_pp_skater and released:
-            back = max(k - int(round(fps)), events[idx - 1][0] if idx else 0)
-            fill(back, k + 1, ev.player)
+            if holder is None:  # P had the puck just before; the clock has whole seconds
+                fill(max(k - int(round(fps)), since), k + 1, ev.player)
+            fill(k, k + 1, ev.player)
             holder, since = None, k + 1
             if (ev.event == "Play" and ev.successful and skater.get(ev.player2, False)):
                 flight = 1
@@ -309,13 +310,15 @@ def event_frame(t: float, delay: float, fps: float) -> float:
 
 
 def attack_direction(sel: EventSelection, to_tracking: ToTracking, frame: np.ndarray,
-                     x: np.ndarray, y: np.ndarray, fps: float) -> tuple[bool | None, str]:
+                     x: np.ndarray, y: np.ndarray, fps: float
+                     ) -> tuple[bool | None, str, tuple[float, float] | None]:
     """Does the power play attack +x in the tracking? Decided by where the events happen.
 
     For both hypotheses each located event is put into tracking coordinates (its team attacks +x
     iff it is the power-play team and the hypothesis says +x) and compared with the nearest
     detection within 1 s of its clock time; the hypothesis with the smaller median distance wins.
-    ``frame`` must be sorted. Returns (answer or None when no event could be compared, rule text).
+    ``frame`` must be sorted. Returns (answer or None when no event could be compared, rule text,
+    (chosen, mirrored) median distances [ft]).
     """
     med = {}
     for right in (True, False):
@@ -324,11 +327,12 @@ def attack_direction(sel: EventSelection, to_tracking: ToTracking, frame: np.nda
              for e in sel.events if e.xy is not None]
         d = [v for v in d if v == v]
         if not d:
-            return None, "no located event near a detection"
+            return None, "no located event near a detection", None
         med[right] = float(np.median(d))
     right = med[True] < med[False]
+    scores = (min(med.values()), max(med.values()))
     return right, (f"play-by-play locations (median distance to the nearest detection "
-                   f"{min(med.values()):.1f} ft vs {max(med.values()):.1f} ft mirrored)")
+                   f"{scores[0]:.1f} ft vs {scores[1]:.1f} ft mirrored)"), scores
 
 
 def shot_delays(sel: EventSelection, to_tracking: ToTracking, pp_right: bool,
@@ -355,6 +359,6 @@ def shot_delays(sel: EventSelection, to_tracking: ToTracking, pp_right: bool,
             d = [min(v, 30.0) for v in d if v == v]
             if len(d) >= min_events and float(np.median(d)) < best_score - 1e-9:
                 best, best_score = float(delay), float(np.median(d))
-        out.append(round(best, 3))
+        out.append(round(best, 3) + 0.0)
         prev = best
     return out

@@ -1,0 +1,261 @@
+"""Big Data Cup importer: synthetic files with hand-computed answers, and the real power plays.
+
+The synthetic game (tests/files/bdc, written by make_synthetic.py) is "2030-01-05 Borea at Aland":
+Aland has a 5-on-4 power play attacking +x in the tracking, so every position is turned by 180°:
+x_m = (200 − x_ft)·0.3048, y_m = (85 − y_ft)·0.3048.
+"""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rink_sim import bdc_events as ev
+from rink_sim.bdc import (
+    COORDS,
+    BdcCoordinates,
+    ImportOptions,
+    clean_track,
+    import_bdc,
+    import_bdc_report,
+    list_power_plays,
+)
+from rink_sim.errors import DataError
+from rink_sim.scene import BOARD_TOL, load_scene, save_scene
+
+FT = 0.3048
+FILES = Path(__file__).parents[1] / "files" / "bdc"
+GAME = "2030-01-05 Borea at Aland"
+TRACKING = FILES / GAME / f"{GAME} P1 PP1.csv"
+REAL = Path(__file__).parents[2] / ".." / "shared" / "data" / "bdc2022"
+
+
+@pytest.fixture(scope="module")
+def synthetic():
+    return import_bdc_report(TRACKING)
+
+
+def col(scene, pid):
+    return scene.attackers[:, scene.attacker_ids.index(pid)]
+
+
+def test_feet_to_metres_and_the_half_turn(synthetic):
+    scene, report = synthetic
+    assert report.pp_team == "Aland" and report.pp_attacked_right
+    p = col(scene, "ALA-10")  # x_ft 150 -> 160 along y_ft = 30
+    assert p[0] == pytest.approx([15.24, 16.764])  # (200-150) ft, (85-30) ft
+    assert p[-1] == pytest.approx([12.192, 16.764])  # (200-160) ft
+    assert scene.rink.length == pytest.approx(60.96) and scene.rink.width == pytest.approx(25.908)
+
+
+def test_coordinates_object_is_the_only_flip():
+    c = BdcCoordinates()
+    xy = c.to_scene(np.array([0.0, 200.0, 10.0]), np.array([0.0, 85.0, 0.0]), False)
+    assert xy == pytest.approx(np.array([[0, 0], [60.96, 25.908], [3.048, 0]]))
+    turned = c.to_scene(np.array([0.0, 10.0, 0.0]), np.array([0.0, 0.0, 10.0]), True)
+    e1, e2 = turned[1] - turned[0], turned[2] - turned[0]
+    assert e1[0] * e2[1] - e1[1] * e2[0] > 0  # a rotation: handedness kept
+    assert c.event_to_tracking((150.0, 20.0), True) == (150.0, 65.0)
+    assert c.event_to_tracking((150.0, 20.0), False) == (50.0, 20.0)
+
+
+def test_short_gap_bridged_and_marked_long_gap_left(synthetic):
+    scene, report = synthetic
+    j11, j12 = scene.attacker_ids.index("ALA-11"), scene.attacker_ids.index("ALA-12")
+    gap = slice(40, 50)  # frame ids 41..50
+    assert scene.attacker_interpolated[gap, j11].all()
+    assert not scene.attacker_interpolated[:40, j11].any()
+    # on the straight line y_ft = 20 + 30 (f-1)/119, turned: y_m = (65 - 30 (f-1)/119) ft
+    f = np.arange(41, 51)
+    assert scene.attackers[gap, j11, 1] == pytest.approx((65 - 30 * (f - 1) / 119) * FT)
+    assert np.isnan(scene.attackers[30:60, j12]).all()  # frame ids 31..60: 1 s, not bridged
+    assert not scene.attacker_interpolated[30:60, j12].any()
+    assert report.long_gap_frames == 30
+    assert report.bridged_frames == 10 + 1  # ALA-11's gap + the glitch frame of ALA-13
+
+
+def test_impossible_jump_is_a_glitch_not_a_position(synthetic):
+    scene, report = synthetic
+    j = scene.attacker_ids.index("ALA-13")
+    assert report.glitches == 1
+    assert scene.attacker_interpolated[69, j]  # frame id 70 was the 60 ft jump
+    assert scene.attackers[69, j] == pytest.approx([30 * FT, 15 * FT])
+
+
+def test_clean_track_speed_threshold():
+    opt = ImportOptions(smooth=0)
+    shot = np.zeros(20, int)
+    p = np.column_stack([np.arange(20) * 0.1, np.zeros(20)])  # 3 m/s
+    p[7, 0] += 0.29  # then 0.39 m in 1/30 s = 11.7 m/s: allowed
+    q, interp, n = clean_track(p, shot, opt)
+    assert n["glitches"] == 0 and np.array_equal(q, p)
+    p[7, 0] += 0.02  # 0.41 m in 1/30 s = 12.3 m/s: a glitch, bridged from its neighbours
+    q, interp, n = clean_track(p, shot, opt)
+    assert n["glitches"] == 1 and interp[7] and q[7, 0] == pytest.approx(0.7)
+
+
+def test_gaps_never_bridged_across_camera_cuts():
+    p = np.column_stack([np.arange(20) * 0.1, np.zeros(20)])
+    p[8:11] = np.nan
+    shot = np.array([0] * 9 + [-1] + [1] * 10)
+    q, interp, n = clean_track(p, shot, ImportOptions(smooth=0))
+    assert not interp.any() and np.isnan(q[8:11]).all() and n["long_gap"] == 3
+
+
+def test_players_goalies_and_phantoms(synthetic):
+    scene, report = synthetic
+    assert scene.attacker_ids == ("ALA-10", "ALA-11", "ALA-12", "ALA-13", "ALA-track20")
+    assert scene.defender_ids == ("BOR-4", "BOR-5", "BOR-6", "BOR-7")  # goalie 30, phantom out
+    assert scene.n_defenders == 4 and report.phantoms_dropped == 1
+    assert np.nanmean(report.pk_goalie, axis=0) == pytest.approx([14 * FT, 42.5 * FT])
+    assert scene.defenders_initial.shape == (4, 2)
+
+
+def test_puck_holder_rule(synthetic):
+    scene, _ = synthetic
+    # clock 599 -> frame index 30: recovery by #10; clock 598 -> 60: pass 10 -> 11 over
+    # hypot(5, 5) ft = 2.155 m, 4 frames at 15 m/s; clock 597 -> 90: shot by #11
+    want = [None] * 30 + ["ALA-10"] * 31 + [None] * 3 + ["ALA-11"] * 27 + [None] * 29
+    assert list(scene.puck_holder) == want
+
+
+def _e(team: str, player: str, event: str, ok: bool = True, typ: str = "",
+       p2: str = "") -> ev.Event:
+    return ev.Event(0, 0.0, team, player, event, ok, typ, p2, (0.0, 0.0), (30.0, 40.0))
+
+
+def test_holder_ends_with_pk_events_failed_passes_and_goalie():
+    sk = {"A": True, "B": True, "G": False}
+    evs = [(2, _e("P", "A", "Puck Recovery")), (5, _e("K", "X", "Takeaway")),
+           (7, _e("P", "B", "Takeaway")), (9, _e("P", "B", "Play", ok=False, p2="A")),
+           (11, _e("P", "G", "Puck Recovery")), (13, _e("P", "A", "Zone Entry", typ="Carried")),
+           (15, _e("P", "A", "Zone Entry", typ="Dumped"))]
+    out = ev.holder_intervals(evs, "P", sk, 18, 30.0)
+    assert out == [None, None, "A", "A", "A", None, None, "B", "B", "B", None, None, None,
+                   "A", "A", "A", None, None]
+
+
+def test_window_start_end(synthetic):
+    scene = import_bdc(TRACKING, start=1.0, end=2.0)
+    assert scene.n_frames == 31 and scene.puck_holder[0] == "ALA-10"
+    assert scene.attackers[0] == pytest.approx(synthetic[0].attackers[30], nan_ok=True)
+
+
+def test_round_trip_through_scene_file(synthetic, tmp_path):
+    out = save_scene(synthetic[0], tmp_path / "s.json")
+    back = load_scene(str(out))
+    assert back.attacker_ids == synthetic[0].attacker_ids
+    assert back.puck_holder == synthetic[0].puck_holder
+
+
+def test_list_power_plays():
+    (pp,) = list_power_plays(FILES)
+    assert (pp.game, pp.pp_team, pp.pk_team, pp.duration) == (GAME, "Aland", "Borea", 4.0)
+
+
+def _copy_game(tmp_path: Path) -> Path:
+    dst = tmp_path / "data" / GAME
+    shutil.copytree(FILES / GAME, dst)
+    return dst / TRACKING.name
+
+
+def test_tracking_only_needs_the_power_play_team(tmp_path):
+    path = _copy_game(tmp_path)
+    with pytest.raises(DataError, match="pp_team="):
+        import_bdc(path)
+    scene, report = import_bdc_report(path, pp_team="Aland")
+    assert report.pp_attacked_right and "where play happens" in report.direction_rule
+    assert all(h is None for h in scene.puck_holder)
+
+
+def _rewrite(path: Path, row: int, column: str, value: str) -> None:
+    rows = list(csv.reader(path.open()))
+    rows[row - 1][rows[0].index(column)] = value
+    with path.open("w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+
+
+@pytest.mark.parametrize("edit, pattern", [
+    (("x_ft", 3, "abc"), r"row 3, column 'x_ft': 'abc' is not numeric"),
+    (("team_name", 4, "Narnia"), r"row 4, column 'team_name': unknown team 'Narnia'"),
+])
+def test_bad_values_name_file_row_column(tmp_path, edit, pattern):
+    path = _copy_game(tmp_path)
+    column, row, value = edit
+    _rewrite(path, row, column, value)
+    with pytest.raises(DataError, match=pattern) as e:
+        import_bdc(path, pp_team="Aland")
+    assert str(path) in str(e.value)
+
+
+def test_missing_column(tmp_path):
+    path = _copy_game(tmp_path)
+    rows = [r[:-1] for r in csv.reader(path.open())]
+    with path.open("w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    with pytest.raises(DataError, match=r"missing column 'y_ft'"):
+        import_bdc(path, pp_team="Aland")
+
+
+def test_empty_selection_and_bad_names(tmp_path):
+    with pytest.raises(DataError, match=r"empty selection start=3.0, end=2.0.*3.96667 s"):
+        import_bdc(TRACKING, start=3.0, end=2.0)
+    with pytest.raises(DataError, match=r"pp_team 'Narnia' is not a team"):
+        import_bdc(TRACKING, pp_team="Narnia")
+    odd = tmp_path / "tracking.csv"
+    shutil.copy(TRACKING, odd)
+    with pytest.raises(DataError, match=r"not an official Big Data Cup tracking name"):
+        import_bdc(odd)
+
+
+def test_shot_delay_recovers_a_stoppage():
+    # one detection per frame moving 1 ft per frame; events placed where it is 2 s later
+    frame = np.arange(1, 301)
+    x, y = frame.astype(float), np.full(300, 40.0)
+    evs = tuple(ev.Event(i, t, "P", "A", "Play", True, "", "", (float(1 + (t + 2) * 30), 45.0),
+                         None) for i, t in enumerate([1.0, 2.0, 4.0, 5.0]))
+    sel = ev.EventSelection(evs, "P", "K", 4)
+    (delay,) = ev.shot_delays(sel, COORDS.event_to_tracking, True, [(1, 300)], 3.0, frame, x, y,
+                              30.0)
+    assert delay == pytest.approx(2.0, abs=1e-9)
+
+
+# ------------------------------------------------------------------ the real power plays
+@pytest.fixture(scope="module")
+def real():
+    if not REAL.is_dir():
+        pytest.skip(f"Big Data Cup 2022 data not found at {REAL.resolve()} (not redistributable; "
+                    f"place the official files there to run these tests)")
+    return {pp.path.name: (pp, *import_bdc_report(pp.path)) for pp in list_power_plays(REAL)}
+
+
+def test_real_files_are_listed(real):
+    assert len(real) == 10
+    assert {pp.pp_team for pp, _, _ in real.values()} == {"Finland", "ROC", "Switzerland"}
+
+
+REAL_NAMES = sorted(f.name for f in REAL.glob("*/* PP*.csv")
+                    if not f.name.startswith("videoShotsInfo_"))
+
+
+@pytest.mark.parametrize("name", REAL_NAMES or ["(no data)"])
+def test_real_power_play(real, name):
+    _, scene, report = real[name]
+    rink = scene.rink
+    pts = np.concatenate([scene.attackers.reshape(-1, 2), scene.defenders_real.reshape(-1, 2)])
+    pts = pts[np.isfinite(pts[:, 0])]
+    assert (rink.distance_to_boards(pts) >= -BOARD_TOL).all()
+    assert scene.n_defenders == 4
+    assert report.direction_rule.startswith("play-by-play")
+    chosen, mirrored = report.direction_scores  # located events vs the nearest detections
+    assert chosen < mirrored / 2
+    if report.pk_goalie is not None and np.isfinite(report.pk_goalie).any():
+        assert np.nanmean(report.pk_goalie[:, 0]) < rink.half_x  # the attacked goal is left
+    present = np.isfinite(scene.attackers[..., 0]).sum(axis=1)
+    assert np.median(present) <= 7  # tracker team labels are noisy (docs/bdc-import.md)
+    for k, h in enumerate(scene.puck_holder):
+        assert h is None or np.isfinite(scene.attackers[k, scene.attacker_ids.index(h)]).all()
