@@ -1,0 +1,281 @@
+"""Run one stress case headless and check the invariants at every physics step.
+
+The loop is the one of :class:`rink_sim.simulation.Simulation` — same :class:`World`, same
+:class:`~controllers.command.Controller` (taken from a ``Simulation`` built for the case), same
+state handed to it each control frame — with one difference: it passes an ``observer`` to
+:meth:`World.step_frame`, which the world calls after every physics step. ``Simulation`` does not
+expose that hook, so the loop is repeated here; ``tests/rink_sim/test_stress.py`` checks that it
+produces bit-identical states and commands to ``Simulation`` on generated scenes.
+
+Invariants (:class:`Check`), with the tolerances of :class:`Limits`:
+
+* after every physics step: every body's centre on the ice (:meth:`Rink.contains`); no NaN or inf
+  in any position or velocity; every defender's speed ``<= vmax + tol``; no defender overlapping
+  another defender or an attacker by more than ``deep`` metres for longer than ``sustain`` seconds
+  (attacker-attacker overlaps are recorded data, not physics, and are not checked);
+* every control frame: every array of the :class:`Command` finite (``h`` where a pass-cut is set),
+  ``|u| <= vmax + tol``; a controller or world exception is a violation (QP failures must come back
+  as ``Command.qp_failed``, which is counted, never raised);
+* determinism: :attr:`CaseResult.digest` hashes every state after every physics step and every
+  command; :mod:`rink_sim.stress` reruns each seed and demands equal digests.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+from controllers.command import Command, State
+
+from rink_sim.rink import Rink
+from rink_sim.simulation import Simulation
+from rink_sim.stress_scenes import StressCase
+from rink_sim.world import World, WorldParams
+
+
+class Check(StrEnum):
+    """The invariants."""
+
+    OFF_ICE = "off_ice"
+    OVERLAP = "overlap"
+    NON_FINITE = "non_finite"
+    DEFENDER_SPEED = "defender_speed"
+    COMMAND_SPEED = "command_speed"
+    EXCEPTION = "exception"
+    NONDETERMINISM = "nondeterminism"
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Tolerances of the invariants.
+
+    Attributes:
+        vmax: the defenders' speed limit and the commands' limit [m/s] (the paper's 3 m/s).
+        tol: slack allowed on ``vmax`` (floating point) [m/s].
+        deep: an overlap deeper than this counts as deep [m].
+        sustain: a deep overlap lasting longer than this is a violation [s].
+    """
+
+    vmax: float = 3.0
+    tol: float = 1e-6
+    deep: float = 0.2
+    sustain: float = 0.5
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One broken invariant: where (seed, frame, physics step within the frame) and what."""
+
+    seed: int
+    kind: str
+    check: Check
+    frame: int
+    step: int
+    detail: str
+
+    def line(self) -> str:
+        return (f"seed {self.seed} ({self.kind}) frame {self.frame} step {self.step}: "
+                f"{self.check.value}: {self.detail}")
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """What one run of a stress case measured."""
+
+    seed: int
+    kind: str
+    frames: int
+    steps: int
+    max_penetration: float
+    max_speed: float
+    max_u: float
+    qp_failures: int
+    clamp_overrides: int
+    projections: int
+    violations: tuple[Violation, ...]
+    digest: str
+    wall_seconds: float = field(compare=False)
+
+
+class _Ice:
+    """Fast first pass of :meth:`Rink.contains` for the rink's convex outline.
+
+    For a convex counter-clockwise polygon a point lies inside exactly when it is on the inner
+    side of every edge: ``min_k (n_k·p − c_k) > 0`` with ``n_k`` the inward unit normals. Points
+    that pass with a margin of more than 1e-9 m are inside; any other point is judged by
+    ``Rink.contains`` itself (the authority). A non-convex outline always goes to ``Rink.contains``.
+    """
+
+    def __init__(self, rink: Rink) -> None:
+        self.rink = rink
+        a = np.asarray(rink.outline, dtype=float)
+        e = np.roll(a, -1, axis=0) - a
+        self.normals = np.column_stack([-e[:, 1], e[:, 0]]) / np.hypot(e[:, 0], e[:, 1])[:, None]
+        self.offsets = np.einsum("kj,kj->k", self.normals, a)
+        turn = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
+        self.convex = bool(np.all(turn >= 0.0))
+
+    def contains(self, pts: np.ndarray) -> np.ndarray:
+        if self.convex and len(pts):
+            sure = np.min(pts @ self.normals.T - self.offsets, axis=1) > 1e-9
+            if np.all(sure):
+                return sure
+        return self.rink.contains(pts)
+
+
+class _Observer:
+    """Called by :meth:`World.step_frame` after every physics step: checks and hashes the state."""
+
+    def __init__(self, case: StressCase, world: World, limits: Limits, dt: float,
+                 max_violations: int) -> None:
+        self.case, self.world, self.limits, self.dt = case, world, limits, dt
+        self.rink = case.scene.rink
+        self.ice = _Ice(self.rink)
+        self.radius = world.params.radius
+        self.hash = hashlib.blake2b(digest_size=16)
+        self.frame = 0
+        self.step = 0
+        self.steps = 0
+        self.max_pen = 0.0
+        self.max_speed = 0.0
+        self.violations: list[Violation] = []
+        self.max_violations = max_violations
+        n, m = case.scene.n_defenders, len(case.scene.attacker_ids)
+        self.deep_time = np.zeros((n, n + m))  # how long each pair has been deeply overlapping
+        self.reported: set[tuple[int, int]] = set()
+        self.upper = np.triu(np.ones((n, n), dtype=bool), 1)
+
+    def fail(self, check: Check, detail: str) -> None:
+        if len(self.violations) < self.max_violations:
+            self.violations.append(Violation(self.case.seed, self.case.kind.value, check,
+                                             self.frame, self.step, detail))
+
+    def __call__(self, world: World) -> None:
+        self.step += 1
+        self.steps += 1
+        self.check_state(*world.defender_state(), *world.attacker_state())
+
+    def check_state(self, dp: np.ndarray, dv: np.ndarray, ap: np.ndarray, av: np.ndarray) -> None:
+        for a in (dp, dv, ap, av):
+            self.hash.update(a.tobytes())
+        present = np.all(np.isfinite(ap), axis=1)
+        if not (np.all(np.isfinite(dp)) and np.all(np.isfinite(dv))
+                and np.all(np.isfinite(av[present]))):
+            self.fail(Check.NON_FINITE, f"defenders {dp.tolist()} {dv.tolist()}, attackers "
+                      f"{ap.tolist()} {av.tolist()}; allowed: finite numbers")
+            return
+        if np.any(np.isinf(ap)) or not np.array_equal(present, self.world.attackers_present):
+            self.fail(Check.NON_FINITE, f"attacker positions {ap.tolist()}; allowed: finite "
+                      "rows for the attackers in the space, NaN rows for the absent")
+        speed = np.hypot(dv[:, 0], dv[:, 1])
+        self.max_speed = max(self.max_speed, float(speed.max()))
+        lim = self.limits
+        if speed.max() > lim.vmax + lim.tol:
+            i = int(speed.argmax())
+            self.fail(Check.DEFENDER_SPEED, f"defender D{i + 1} at {speed[i]:.9g} m/s; allowed: "
+                      f"<= {lim.vmax:g} m/s + {lim.tol:g}")
+        bodies = np.vstack([dp, ap[present]])
+        ok = self.ice.contains(bodies)
+        if not np.all(ok):
+            b = int(np.flatnonzero(~ok)[0])
+            who = f"D{b + 1}" if b < len(dp) else self.case.scene.attacker_ids[
+                int(np.flatnonzero(present)[b - len(dp)])]
+            self.fail(Check.OFF_ICE, f"{who} at {bodies[b].tolist()} is outside the "
+                      f"{self.rink.preset.value!r} rink's outline; allowed: inside the boards")
+        self.check_overlap(dp, ap)
+
+    def check_overlap(self, dp: np.ndarray, ap: np.ndarray) -> None:
+        n = len(dp)
+        others = np.vstack([dp, ap])  # absent attackers: NaN rows -> no overlap
+        diff = dp[:, None, :] - others[None, :, :]
+        with np.errstate(invalid="ignore"):
+            pen = 2.0 * self.radius - np.hypot(diff[..., 0], diff[..., 1])
+        pen = np.nan_to_num(pen, nan=-np.inf)
+        pen[:, :n][~self.upper] = -np.inf  # each defender pair once, never a body with itself
+        worst = float(pen.max()) if pen.size else 0.0
+        self.max_pen = max(self.max_pen, worst)
+        deep = pen > self.limits.deep
+        self.deep_time = np.where(deep, self.deep_time + self.dt, 0.0)
+        for i, j in zip(*np.nonzero(self.deep_time > self.limits.sustain + 1e-12), strict=True):
+            if (i, j) in self.reported:
+                continue
+            self.reported.add((int(i), int(j)))
+            other = f"D{j + 1}" if j < n else f"attacker {self.case.scene.attacker_ids[j - n]}"
+            self.fail(Check.OVERLAP, f"D{i + 1} and {other} overlap {pen[i, j]:.3f} m, deeper than "
+                      f"{self.limits.deep:g} m for {self.deep_time[i, j]:.3f} s; allowed: at most "
+                      f"{self.limits.sustain:g} s")
+
+    def check_command(self, cmd: Command) -> None:
+        for name in ("u", "u_nom", "cent", "mass"):
+            self.hash.update(np.ascontiguousarray(getattr(cmd, name), dtype=float).tobytes())
+        self.hash.update(np.ascontiguousarray(cmd.target).tobytes())
+        arrays = {"u": cmd.u, "u_nom": cmd.u_nom, "cent": cmd.cent, "mass": cmd.mass,
+                  "h (paired defenders)": cmd.h[cmd.target >= 0]}
+        for name, a in arrays.items():
+            if not np.all(np.isfinite(a)):
+                self.fail(Check.NON_FINITE, f"Command.{name} = {np.asarray(a).tolist()}; "
+                          "allowed: finite numbers")
+        speed = np.hypot(cmd.u[:, 0], cmd.u[:, 1])
+        lim = self.limits
+        if np.any(speed > lim.vmax + lim.tol):
+            i = int(np.argmax(speed))
+            self.fail(Check.COMMAND_SPEED, f"|u| of D{i + 1} = {speed[i]:.9g} m/s; allowed: "
+                      f"<= {lim.vmax:g} m/s + {lim.tol:g}")
+
+
+def run_case(case: StressCase, world_params: WorldParams | None = None,
+             limits: Limits | None = None, max_violations: int = 20) -> CaseResult:
+    """Simulate ``case`` headless, checking every invariant at every physics step."""
+    start = time.perf_counter()
+    scene = case.scene
+    sim = Simulation(scene, case.params, world_params)
+    lim = limits if limits is not None else Limits(vmax=case.params.vmax)
+    wp = sim.world_params
+    world = World(scene.rink, scene.n_defenders, scene.attacker_ids, wp)
+    obs = _Observer(case, world, lim, wp.physics_dt(scene.fps), max_violations)
+    qp_failures = clamp_overrides = 0
+    max_u = 0.0
+    frames = 0
+    try:
+        world.set_defender_positions(scene.initial_defenders())
+        world.set_attacker_positions(scene.attackers[0])
+        for k in range(sim.n_frames):
+            obs.frame, obs.step = k, 0
+            def_pos, def_vel = world.defender_state()
+            att_pos, att_vel = world.attacker_state()
+            if k == 0:
+                obs.check_state(def_pos, def_vel, att_pos, att_vel)
+            cmd = sim.controller.command(frame_state(sim, k, def_pos, att_pos))
+            frames += 1
+            obs.check_command(cmd)
+            qp_failures += int(np.count_nonzero(cmd.qp_failed))
+            clamp_overrides += int(np.count_nonzero(cmd.clamp_overrode))
+            max_u = max(max_u, float(np.max(np.hypot(cmd.u[:, 0], cmd.u[:, 1]), initial=0.0)))
+            if k + 1 < sim.n_frames:
+                world.step_frame(cmd.u, scene.attackers[k + 1], sim.frame_dt, observer=obs)
+    except Exception as e:  # any exception is the finding, never a crash of the stress run
+        obs.fail(Check.EXCEPTION, f"{type(e).__name__}: {e}")
+    return CaseResult(
+        seed=case.seed, kind=case.kind.value, frames=frames, steps=obs.steps,
+        max_penetration=obs.max_pen, max_speed=obs.max_speed, max_u=max_u,
+        qp_failures=qp_failures, clamp_overrides=clamp_overrides,
+        projections=world.n_projections, violations=tuple(obs.violations),
+        digest=obs.hash.hexdigest(), wall_seconds=time.perf_counter() - start,
+    )
+
+
+def frame_state(sim: Simulation, k: int, def_pos: np.ndarray, att_pos: np.ndarray) -> State:
+    """The controller's input at frame ``k``, built exactly as :class:`Simulation` builds it."""
+    present = np.flatnonzero(np.all(np.isfinite(att_pos), axis=1))
+    holder = sim.scene.puck_holder[k]
+    holder_idx = None
+    if holder is not None:
+        j = sim.scene.attacker_ids.index(holder)
+        if j in present:
+            holder_idx = int(np.searchsorted(present, j))
+    return State(defenders=def_pos, attackers=att_pos[present],
+                 attacker_vel=sim.attacker_vel[k, present], puck_holder=holder_idx)
+
