@@ -350,9 +350,9 @@ def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
     relabel = np.array([j != NO_JERSEY and bool(on_roster) and (t, j) not in on_roster
                         and (other[t], j) in on_roster for t, j in zip(tr.team, tr.jersey,
                                                                           strict=True)], bool)
-    team = tr.team.copy()
-    team[relabel] = [other[t] for t in tr.team[relabel]]
-    tr = Tracking(tr.path, tr.frame, tr.track, team, tr.jersey, tr.x_ft, tr.y_ft)
+    labels = tr.team.copy()
+    labels[relabel] = [other[t] for t in tr.team[relabel]]
+    tr = Tracking(tr.path, tr.frame, tr.track, labels, tr.jersey, tr.x_ft, tr.y_ft)
     xy = COORDS.to_scene(tr.x_ft, tr.y_ft, right)
     # off-ice detections: dropped beyond opt.off_ice, else clamped onto the ice
     dist = rink.distance_to_boards(xy)
@@ -421,9 +421,8 @@ def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
         sl = slice(k0, k1 + 1)
         if not np.isfinite(q[sl, 0]).any():
             continue
-        for key, name in (("bridged", "bridged"), ("long_gap", "long_gap"),
-                          ("glitches", "glitches")):
-            counts[key] += n[name]
+        for name in ("bridged", "long_gap", "glitches"):
+            counts[name] += n[name]
         tracks[team][pid] = q[sl]
         interp_of[pid] = interp[sl]
     ids_of = {t: sorted(tracks[t], key=_id_order) for t in (pp, pk)}
