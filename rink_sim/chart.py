@@ -14,6 +14,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
@@ -102,10 +103,10 @@ def draw_panel(img: Image.Image, origin: tuple[int, int], panel: Panel) -> None:
     y_lo, y_hi = float(yt[0]), float(yt[-1])
     a0, a1 = fx(x_lo), fx(x_hi)
 
-    def px(v: np.ndarray) -> np.ndarray:
+    def px(v: Any) -> Any:
         return left + (fx(v) - a0) / (a1 - a0) * (right - left)
 
-    def py(v: np.ndarray) -> np.ndarray:
+    def py(v: Any) -> Any:
         return bottom - (v - y_lo) / (y_hi - y_lo) * (bottom - top)
 
     for v in yt:

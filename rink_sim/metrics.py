@@ -124,14 +124,12 @@ def coverage_terms(points: np.ndarray, mass: np.ndarray, defenders: np.ndarray
 
     Also returns each grid point's nearest distance^2 and owner (lowest index on a tie, eq. 2).
     """
-    d = np.asarray(defenders, float)
-    best = np.full(len(points), np.inf)
-    owner = np.zeros(len(points), np.intp)
-    for i, (dx, dy) in enumerate(d):
-        d2 = (points[:, 0] - dx) ** 2 + (points[:, 1] - dy) ** 2
-        better = d2 < best
-        best[better] = d2[better]
-        owner[better] = i
+    d = np.asarray(defenders, float).reshape(-1, 2)
+    dx = points[:, 0][None, :] - d[:, :1]
+    dy = points[:, 1][None, :] - d[:, 1:]
+    d2 = dx * dx + dy * dy  # (n, N)
+    owner = np.argmin(d2, axis=0)  # the first minimum: lowest index on a tie
+    best = np.take_along_axis(d2, owner[None, :], axis=0)[0]
     return float(np.dot(best, mass)), best, owner
 
 
@@ -459,8 +457,9 @@ def add_evaluate_parser(sub: Any) -> argparse.ArgumentParser:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene) if args.scene else None
+    written: list[Path] = []
     if args.no_write:
-        m, written = evaluate_trace(args.trace, scene), []
+        m = evaluate_trace(args.trace, scene)
     else:
         m, written = evaluate_and_write(args.trace, scene)
     print(format_table(m))
