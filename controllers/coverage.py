@@ -1,0 +1,181 @@
+"""Voronoi cell mass and weighted centroid on the density grid (eqs. 2, 6, 7) and u_nom (eq. 8).
+
+The integrals of eqs. 6-7 become sums over the grid's cells (midpoint rule, cell area ``h**2``):
+
+    mass(C_i) = h^2 sum_{q in C_i} phi(q),    cent(C_i) = sum_{q in C_i} q phi(q) / sum phi(q)
+
+with ``C_i = {q : |q - x_i| <= |q - x_j| for all j}`` (eq. 2); a cell centre equidistant from
+several defenders goes to the lowest index. A cell with zero mass (no density in it) has no
+centroid: ``cent`` is then the defender's own position, so that ``u_nom = 0``.
+
+Speed: a Voronoi cell is convex (an intersection of half-planes, also with the tie-break), so it
+meets each grid column in one run of rows. For column ``x`` the constraint "i is not farther than
+j" is ``(y_j - y_i) y <= (|x_j|^2 - |x_i|^2)/2 - (x_j - x_i) x``, one bound on y per pair, computed
+once per unordered pair so that neighbouring runs meet exactly and the runs of each column
+partition it (checked; a degenerate rounding case falls back to the cell-by-cell rule). With phi
+stored column by column, the runs are consecutive segments of one flat array: ``np.add.reduceat``
+sums them and ``np.bincount`` adds the runs up per defender. Nothing loops over cells.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controllers.density import DensityGrid
+from controllers.geometry import GridLayout
+
+
+class _Columns:
+    """Per-layout constants (cached)."""
+
+    def __init__(self, lay: GridLayout) -> None:
+        self.xs = lay.xs
+        self.y_flat = np.tile(lay.ys, lay.nx).astype(np.float32)  # y of column-major cells
+        self.t0 = -lay.y0 / lay.h - 0.5  # row index of y is (y - y0)/h - 0.5
+        self.inv_h = 1.0 / lay.h
+
+
+_COLUMNS: dict[GridLayout, _Columns] = {}
+
+
+def _columns(lay: GridLayout) -> _Columns:
+    cols = _COLUMNS.get(lay)
+    if cols is None:
+        if len(_COLUMNS) > 8:
+            _COLUMNS.clear()
+        cols = _COLUMNS[lay] = _Columns(lay)
+    return cols
+
+
+_PAIRS: dict[int, tuple[np.ndarray, ...]] = {}
+
+
+def _pairs(n: int) -> tuple[np.ndarray, ...]:
+    """Index tables for n defenders: unordered pairs ``(pi < pj)``; for each defender i and
+    each other defender j (in order), the pair's index and whether i is its smaller member."""
+    got = _PAIRS.get(n)
+    if got is None:
+        pi, pj = np.triu_indices(n, 1)
+        index = np.zeros((n, n), dtype=np.intp)
+        index[pi, pj] = index[pj, pi] = np.arange(len(pi))
+        others = np.array([[j for j in range(n) if j != i] for i in range(n)]).reshape(n, n - 1)
+        pair_of = np.take_along_axis(index, others, axis=1)  # (n, n-1)
+        first = np.arange(n)[:, None] < others  # i is the pair's smaller index
+        got = _PAIRS[n] = (pi, pj, pair_of, first)
+    return got
+
+
+def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``[a[i, c], b[i, c])`` of grid column c owned by defender i (eq. 2), (n, nx) each.
+
+    Ties go to the lowest index. Defenders whose y differ by less than 1e-12 m count as level.
+    """
+    pre = _columns(lay)
+    n, ny, xs = len(x), lay.ny, pre.xs
+    if n == 1:
+        return np.zeros((1, lay.nx), dtype=np.intp), np.full((1, lay.nx), ny, dtype=np.intp)
+    pi, pj, pair_of, first = _pairs(n)
+    d = x[pj] - x[pi]
+    dx, dy = d[:, 0], d[:, 1]
+    s = np.einsum("ij,ij->i", x, x)
+    rhs_c = 0.5 * (s[pj] - s[pi])
+    level = np.abs(dy) < 1e-12
+    # pair (i < j) seen from column x: i not farther than j  <=>  dy y <= rhs_c - dx x.
+    # Row index of the bisector t = ((rhs_c - dx x)/dy - y0)/h - 0.5. Ties go to i:
+    #   i below j (dy > 0): i's rows r <= t, j's rows r > t: bound #(r <= t) = floor(t) + 1
+    #   i above j (dy < 0): i's rows r >= t, j's rows r < t: bound #(r < t) = -floor(-t)
+    # i.e. bound = sg floor(sg t) + [sg > 0] with sg = sign(dy), clipped to [0, ny].
+    sg = np.where(dy > 0, 1.0, -1.0)
+    inv = sg * pre.inv_h / np.where(level, 1.0, dy)
+    bound = (rhs_c * inv + sg * pre.t0)[:, None] - (dx * inv)[:, None] * xs
+    np.floor(bound, out=bound)
+    bound *= sg[:, None]
+    bound += (sg > 0)[:, None]
+    np.clip(bound, 0.0, ny, out=bound)
+    if level.any():
+        # constraint independent of y: i keeps the whole column iff dx x <= rhs_c
+        keep_i = dx[level][:, None] * xs <= rhs_c[level][:, None]
+        bound[level] = np.where(keep_i, float(ny), 0.0)
+        sg = np.where(level, 1.0, sg)  # level pairs act like "i below j" with that bound
+    # the bound is an upper one for the lower defender of the pair, a lower one for the other
+    lower_side = first != (sg > 0)[pair_of]  # (n, n-1): the bound from j is i's lower bound
+    per = bound[pair_of]  # (n, n-1, nx)
+    a = np.where(lower_side[:, :, None], per, 0.0).max(axis=1)
+    b = np.where(lower_side[:, :, None], float(ny), per).min(axis=1)
+    return a.astype(np.intp), np.maximum(a, b).astype(np.intp)
+
+
+def cell_mass_centroid(
+    grid: DensityGrid | GridLayout, phi: np.ndarray, defenders: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mass (eq. 6) and centroid (eq. 7) of each defender's Voronoi cell (eq. 2).
+
+    Args:
+        grid: the :class:`DensityGrid` (or its :class:`GridLayout`) ``phi`` lives on.
+        phi: (ny, nx) density values at the cell centres (row = y), >= 0; column-major storage
+            (as :meth:`DensityGrid.phi` returns) avoids a copy.
+        defenders: (n, 2) finite defender positions, n >= 1.
+
+    Returns:
+        ``mass`` (n,) and ``cent`` (n, 2); ``cent[i] = defenders[i]`` where ``mass[i] == 0``.
+    """
+    lay = grid.layout if isinstance(grid, DensityGrid) else grid
+    x = np.asarray(defenders, dtype=float).reshape(-1, 2)
+    n, ny = len(x), lay.ny
+    if n == 0:
+        raise ValueError("defenders: shape (0, 2); allowed (n, 2) with n >= 1")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"defenders: non-finite value(s) in {x.tolist()}; allowed finite only")
+    if phi.shape != lay.shape:
+        raise ValueError(f"phi: shape {phi.shape}; allowed the grid's {lay.shape}")
+    pre = _columns(lay)
+    flat = phi.T.reshape(-1)  # column-major cells: no copy for DensityGrid.phi output
+    if flat.dtype not in (np.float32, np.float64):
+        flat = flat.astype(np.float64)
+
+    lo, hi = column_runs(lay, x)
+    owner, col = np.nonzero(hi > lo)
+    starts = col * ny + lo[owner, col]
+    order = np.argsort(starts, kind="stable")
+    starts, owner, col = starts[order], owner[order], col[order]
+    ends = col * ny + hi[owner, col]
+    if starts[0] != 0 or ends[-1] != flat.size or np.any(ends[:-1] != starts[1:]):
+        return _cell_by_cell(lay, flat, x)  # runs do not partition the grid: rounding at a tie
+
+    m_run = np.add.reduceat(flat, starts).astype(np.float64)
+    my_run = np.add.reduceat(flat * pre.y_flat, starts).astype(np.float64)
+    mass = np.bincount(owner, m_run, minlength=n)
+    mx = np.bincount(owner, m_run * pre.xs[col], minlength=n)
+    my = np.bincount(owner, my_run, minlength=n)
+    return _finish(lay, x, mass, mx, my)
+
+
+def _cell_by_cell(
+    lay: GridLayout, flat: np.ndarray, x: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 2 applied to every cell (column-major ``flat``): the slow, plain fallback."""
+    qx = np.repeat(lay.xs, lay.ny)
+    qy = np.tile(lay.ys, lay.nx)
+    d2 = (qx[None, :] - x[:, :1]) ** 2 + (qy[None, :] - x[:, 1:]) ** 2
+    owner = np.argmin(d2, axis=0)
+    w = flat.astype(np.float64)
+    n = len(x)
+    mass = np.bincount(owner, w, minlength=n)
+    mx = np.bincount(owner, w * qx, minlength=n)
+    my = np.bincount(owner, w * qy, minlength=n)
+    return _finish(lay, x, mass, mx, my)
+
+
+def _finish(
+    lay: GridLayout, x: np.ndarray, mass: np.ndarray, mx: np.ndarray, my: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    cent = x.copy()
+    has = mass > 0
+    cent[has, 0] = mx[has] / mass[has]
+    cent[has, 1] = my[has] / mass[has]
+    return mass * lay.cell_area, cent
+
+
+def u_nom(x: np.ndarray, cent: np.ndarray, k: float) -> np.ndarray:
+    """Eq. 8: the coverage command ``u_nom,i = -k (x_i - cent(C_i))``, (n, 2)."""
+    return -k * (np.asarray(x, dtype=float) - np.asarray(cent, dtype=float))
