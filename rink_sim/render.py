@@ -24,7 +24,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 from PIL import Image, ImageChops, ImageDraw
 
-from controllers.geometry import GridLayout
 from rink_sim import render_style as st
 from rink_sim.errors import ConfigError
 from rink_sim.render_geometry import (
@@ -40,11 +39,8 @@ from rink_sim.render_overlay import draw_bars, draw_clock
 from rink_sim.render_rink import StaticLayers, build_static_layers
 from rink_sim.rink import Rink
 
-PHI_BLOCK = 10
-"""Block size of the controller's density grid (``DensityGrid(block=10)``, its default)."""
-
 if TYPE_CHECKING:
-    from controllers.geometry import DensityGeometry
+    from controllers.geometry import DensityGeometry, GridLayout
     from rink_sim.frames import TraceFrame
 
 
@@ -65,7 +61,9 @@ class RenderOptions:
         ghosts: draw the recorded defenders (when the scene has them).
         ids: write the player ids.
         legend: draw the legend bar.
-        antialias: draw the dynamic layer at 2× and shrink it (smooth edges, costs time).
+        antialias: draw the dynamic layer (lines, arrows, players) at 2× and shrink it: smoother
+            diagonal lines, but about 2× the drawing time (``benchmarks/bench_render.py``); the
+            static layers, discs and text are antialiased either way.
         lane_min_width: the drawn CBF ellipse is at least this wide [m]; the paper's d = 0.01 m
             would be invisible.
     """
@@ -82,7 +80,7 @@ class RenderOptions:
     ghosts: bool = True
     ids: bool = True
     legend: bool = True
-    antialias: bool = True
+    antialias: bool = False
     lane_min_width: float = 0.7
 
     def __post_init__(self) -> None:
@@ -123,12 +121,15 @@ class Renderer:
         self.cbf_d = cbf_d
         self.layout: Layout = make_layout(rink.length, rink.width, self.options.width)
         opts = self.options
-        half_x = geometry.half_x if geometry is not None else rink.half_x
-        if phi_layout is None:
-            lo, hi = rink.outline.min(axis=0), rink.outline.max(axis=0)
-            phi_layout = GridLayout.covering(lo[0], half_x, lo[1], hi[1], grid, PHI_BLOCK)
+        if phi_layout is None:  # the grid the controller builds for this rink
+            from controllers.density import DensityGrid
+            from controllers.params import Params
+
+            geom = geometry if geometry is not None else rink.density_geometry()
+            phi_layout = DensityGrid(rink.outline, Params(grid=grid), geom).layout
         self.phi_layout = phi_layout
         in_house = geometry.in_house if geometry is not None else None
+        self._in_house = in_house
         self._static: StaticLayers = build_static_layers(rink, self.layout, in_house,
                                                          house_visible=opts.house)
         self._ss = 2 if opts.antialias else 1
@@ -143,7 +144,8 @@ class Renderer:
             "puck": st.disc_sprite(4.0 * u, st.PUCK, (255, 255, 255), 1.2 * u),
         }
         self._radius = r
-        self._id_font = st.font(max(6, int(round(10.5 * u))), bold=True)
+        self._id_size = max(6, int(round(10.5 * u)))
+        self._labelled: dict[tuple[str, str], st.Sprite] = {}
         self._lut = np.array(st.phi_colormap(), dtype=np.uint8).ravel().tolist()
         self._alpha_lut = st.phi_alpha().tolist()
         self._backgrounds: dict[bool, Image.Image] = {}
@@ -176,7 +178,7 @@ class Renderer:
         opts = self.options
         img = self._background(frame.real_def_pos is not None and opts.ghosts).copy()
         if opts.heatmap and frame.phi is not None:
-            self._paste_heatmap(img, np.asarray(frame.phi, dtype=float))
+            self._paste_heatmap(img, np.asarray(frame.phi))
         ss = self._ss
         canvas = img.resize((img.width * ss, img.height * ss), Image.Resampling.NEAREST) \
             if ss > 1 else img
@@ -234,8 +236,7 @@ class Renderer:
 
         if opts.voronoi and len(def_pos):
             for a, b in voronoi_edges(voronoi_cells(def_pos, self.rink.outline)):
-                pa, pb = tf.to_px(np.array([a, b]))
-                d.line([tuple(pa), tuple(pb)], fill=(*st.VORONOI, 150),
+                d.line(tf.to_px(np.array([a, b])).ravel().tolist(), fill=(*st.VORONOI, 150),
                        width=max(1, round(1.6 * u)))
 
         if opts.passcut and holder is not None:
@@ -260,29 +261,27 @@ class Renderer:
         for i, q in enumerate(att_pos):
             if att_ok[i]:
                 key = "puck_holder" if i == holder else "att"
-                self._player(canvas, d, tf, q, key, fr.attacker_ids[i])
+                self._player(canvas, tf, q, key, fr.attacker_ids[i])
         for i, q in enumerate(def_pos):
             if np.all(np.isfinite(q)):
-                self._player(canvas, d, tf, q, "def", fr.defender_ids[i])
+                self._player(canvas, tf, q, "def", fr.defender_ids[i])
 
         if fr.puck is not None and np.all(np.isfinite(fr.puck)):
             self._sprites["puck"].paste(canvas, tuple(tf.to_px(np.asarray(fr.puck, dtype=float))))
 
-    def _player(self, canvas: Image.Image, d: ImageDraw.ImageDraw, tf: PixelTransform,
-                q: np.ndarray, key: str, label: str) -> None:
+    def _player(self, canvas: Image.Image, tf: PixelTransform, q: np.ndarray, key: str,
+                label: str) -> None:
+        """Paste the player's disc (with its id, pre-rendered once per player) centred on ``q``."""
         c = tf.to_px(q)
-        self._sprites[key].paste(canvas, (c[0], c[1]))
         if not self.options.ids:
+            self._sprites[key].paste(canvas, (c[0], c[1]))
             return
-        text = str(label)
-        f = self._id_font
-        w = d.textlength(text, font=f)
-        if w <= 1.7 * self._radius:
-            d.text((c[0], c[1]), text, fill=(255, 255, 255, 255), font=f, anchor="mm")
-        else:  # long ids go in a tag above the disc
-            y = c[1] - self._radius - 2
-            d.text((c[0], y), text, fill=(*st.BOARDS, 255), font=f, anchor="md",
-                   stroke_width=max(1, round(self._radius / 6)), stroke_fill=(255, 255, 255, 230))
+        sprite = self._labelled.get((key, label))
+        if sprite is None:
+            sprite = st.labelled_sprite(self._sprites[key], str(label), self._radius,
+                                        self._id_size)
+            self._labelled[(key, label)] = sprite
+        sprite.paste(canvas, (c[0], c[1]))
 
     def _arrow(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, q: np.ndarray,
                v: np.ndarray, colour: st.RGB) -> None:
@@ -306,23 +305,29 @@ class Renderer:
         recent = [h for h in history if t_min <= h.t < fr.t]
         if not recent:
             return
-        for ids, attr, colour in ((fr.defender_ids, "def_pos", st.DEFENDER),
-                                  (fr.attacker_ids, "att_pos", st.ATTACKER)):
-            for i, pid in enumerate(ids):
-                pts = []
-                for h in recent:
-                    h_ids = h.defender_ids if attr == "def_pos" else h.attacker_ids
-                    if pid in h_ids:
-                        pts.append(getattr(h, attr)[h_ids.index(pid)])
-                pts.append(getattr(fr, attr)[i])
-                self._trail(d, tf, u, np.asarray(pts, dtype=float), colour)
+        for attr, ids_attr, colour in (("def_pos", "defender_ids", st.DEFENDER),
+                                       ("att_pos", "attacker_ids", st.ATTACKER)):
+            ids = getattr(fr, ids_attr)
+            if all(getattr(h, ids_attr) == ids for h in recent):  # the usual case: stack at once
+                track = np.stack([np.asarray(getattr(h, attr), dtype=float) for h in recent]
+                                 + [np.asarray(getattr(fr, attr), dtype=float)])
+            else:  # players came or went: match by id, NaN where a player is missing
+                track = np.full((len(recent) + 1, len(ids), 2), np.nan)
+                track[-1] = getattr(fr, attr)
+                for k, h in enumerate(recent):
+                    h_ids = getattr(h, ids_attr)
+                    for i, pid in enumerate(ids):
+                        if pid in h_ids:
+                            track[k, i] = getattr(h, attr)[h_ids.index(pid)]
+            px = tf.to_px(track)
+            for i in range(len(ids)):
+                self._trail(d, u, px[:, i], colour)
 
-    def _trail(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, pts: np.ndarray,
-               colour: st.RGB) -> None:
-        ok = np.all(np.isfinite(pts), axis=1)
+    def _trail(self, d: ImageDraw.ImageDraw, u: float, px: np.ndarray, colour: st.RGB) -> None:
+        """One player's trail (pixel points, oldest first), older parts fainter."""
+        ok = np.all(np.isfinite(px), axis=1)
         if ok.sum() < 2:
             return
-        px = tf.to_px(pts)
         n = len(px)
         chunks = 3
         width = max(1, round(3.0 * u))
@@ -331,7 +336,7 @@ class Renderer:
             seg = px[lo:hi][ok[lo:hi]]
             if len(seg) >= 2:
                 alpha = int(30 + 120 * (k + 1) / chunks)
-                d.line([tuple(p) for p in seg], fill=(*colour, alpha), width=width)
+                d.line(seg.ravel().tolist(), fill=(*colour, alpha), width=width)
 
     def _draw_passcut(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, fr: TraceFrame,
                       def_pos: np.ndarray, att_pos: np.ndarray, att_ok: np.ndarray,

@@ -107,66 +107,67 @@ class Cell:
     edge_owner: np.ndarray
 
 
-def _clip(poly: np.ndarray, labels: np.ndarray, n: np.ndarray, c: float, label: int
-          ) -> tuple[np.ndarray, np.ndarray]:
+Point = tuple[float, float]
+
+
+def _clip(poly: list[Point], labels: list[int], n: Point, c: float, label: int
+          ) -> tuple[list[Point], list[int]]:
     """Keep the part of convex ``poly`` where ``n·q <= c`` (Sutherland-Hodgman, one half-plane).
 
-    ``labels[k]`` names the edge k -> k+1; the new edge along the clip line gets ``label``.
+    ``labels[k]`` names the edge k -> k+1; the new edge along the clip line gets ``label``. Plain
+    floats: the cells have a handful of vertices, where numpy's per-call overhead dominates.
     """
     k = len(poly)
     if k == 0:
         return poly, labels
-    side = poly @ n - c
-    inside = side <= 0
-    if inside.all():
+    nx, ny = n
+    side = [px * nx + py * ny - c for px, py in poly]
+    if all(sd <= 0 for sd in side):
         return poly, labels
-    if not inside.any():
-        return np.empty((0, 2)), np.empty(0, dtype=int)
-    out: list[np.ndarray] = []
+    out: list[Point] = []
     out_labels: list[int] = []
     for i in range(k):
-        j = (i + 1) % k
-        a, b = poly[i], poly[j]
-        if inside[i]:
-            out.append(a)
-            if inside[j]:
-                out_labels.append(int(labels[i]))
-            else:  # leaving: the edge is cut, then the clip line starts
-                t = side[i] / (side[i] - side[j])
-                out_labels.append(int(labels[i]))
-                out.append(a + t * (b - a))
-                out_labels.append(label)
-        elif inside[j]:  # entering: the cut edge continues with its own label
-            t = side[i] / (side[i] - side[j])
-            out.append(a + t * (b - a))
-            out_labels.append(int(labels[i]))
-    return np.array(out), np.array(out_labels, dtype=int)
+        j = i + 1 if i + 1 < k else 0
+        si, sj = side[i], side[j]
+        a_in, b_in = si <= 0, sj <= 0
+        if a_in:
+            out.append(poly[i])
+            out_labels.append(labels[i])
+        if a_in != b_in:
+            t = si / (si - sj)
+            (ax, ay), (bx, by) = poly[i], poly[j]
+            out.append((ax + t * (bx - ax), ay + t * (by - ay)))
+            # leaving: the clip line starts here; entering: the cut edge continues
+            out_labels.append(label if a_in else labels[i])
+    return out, out_labels
 
 
 def voronoi_cells(sites: np.ndarray, region: np.ndarray) -> list[Cell]:
     """Voronoi cells of ``sites`` (n, 2) inside the convex polygon ``region`` (K, 2, CCW).
 
     Cell i is ``region`` cut by the half-planes ``(q − (x_i + x_j)/2)·(x_j − x_i) <= 0`` for every
-    other site j — the points closer to x_i than to x_j. Coincident sites (closer than 1 mm) and
-    non-finite sites are skipped as neighbours. Cost O(n² K), cheap for the <= 10 defenders drawn.
+    other site j — the points closer to x_i than to x_j (paper eq. 5). Coincident sites (closer
+    than 1 mm) and non-finite sites are skipped as neighbours; a non-finite site has an empty cell.
+    Cost O(n² K), cheap for the <= 10 defenders drawn.
     """
-    pts = np.asarray(sites, dtype=float).reshape(-1, 2)
-    reg = np.asarray(region, dtype=float)
-    base_labels = -np.ones(len(reg), dtype=int)
+    pts = [(float(x), float(y)) for x, y in np.asarray(sites, dtype=float).reshape(-1, 2)]
+    reg = [(float(x), float(y)) for x, y in np.asarray(region, dtype=float).reshape(-1, 2)]
+    finite = [bool(np.isfinite(x) and np.isfinite(y)) for x, y in pts]
     cells = []
-    for i, xi in enumerate(pts):
-        poly, labels = reg, base_labels
-        if np.all(np.isfinite(xi)):
-            for j, xj in enumerate(pts):
-                if j == i or not np.all(np.isfinite(xj)):
-                    continue
-                n = xj - xi
-                if float(n @ n) < 1e-6:
-                    continue
-                poly, labels = _clip(poly, labels, n, float(n @ (xi + xj)) / 2.0, j)
-        else:
-            poly, labels = np.empty((0, 2)), np.empty(0, dtype=int)
-        cells.append(Cell(i, poly, labels))
+    for i, (xi, yi) in enumerate(pts):
+        poly, labels = reg, [-1] * len(reg)
+        if not finite[i]:
+            poly, labels = [], []
+        for j, (xj, yj) in enumerate(pts):
+            if j == i or not finite[j] or not poly:
+                continue
+            nx, ny = xj - xi, yj - yi
+            if nx * nx + ny * ny < 1e-6:
+                continue
+            c = (nx * (xi + xj) + ny * (yi + yj)) / 2.0
+            poly, labels = _clip(poly, labels, (nx, ny), c, j)
+        cells.append(Cell(i, np.array(poly, dtype=float).reshape(-1, 2),
+                          np.array(labels, dtype=int)))
     return cells
 
 

@@ -151,3 +151,29 @@ def disc_sprite(radius: float, fill: RGB | None, rim: RGB, rim_width: float,
                 circle(inner, fill)
     small = img.resize((size, size), Image.Resampling.LANCZOS)
     return Sprite(small, (size // 2, size // 2))
+
+
+def labelled_sprite(disc: Sprite, label: str, radius: float, size: int) -> Sprite:
+    """``disc`` with ``label`` written on it (white, bold), or in a tag above it when too long.
+
+    Built once per player and reused every frame: text rendering is the costliest drawing call.
+    """
+    f = font(size, bold=True)
+    probe = ImageDraw.Draw(disc.image)
+    width = probe.textlength(label, font=f)
+    if width <= 1.7 * radius:
+        img = disc.image.copy()
+        ImageDraw.Draw(img).text(disc.offset, label, fill=(255, 255, 255, 255), font=f,
+                                 anchor="mm")
+        return Sprite(img, disc.offset)
+    # a wider canvas: the tag centred above the disc
+    stroke = max(1, int(round(radius / 6)))
+    tag_h = size + 2 * stroke + 2
+    w = int(max(disc.image.width, np.ceil(width) + 2 * stroke + 4))
+    h = disc.image.height + tag_h
+    img = Image.new("RGBA", (w, h), (0, 0, 0, 0))
+    dx = (w - disc.image.width) // 2
+    img.paste(disc.image, (dx, tag_h))
+    ImageDraw.Draw(img).text((w / 2, tag_h - 1), label, fill=(*BOARDS, 255), font=f, anchor="md",
+                             stroke_width=stroke, stroke_fill=(255, 255, 255, 235))
+    return Sprite(img, (dx + disc.offset[0], tag_h + disc.offset[1]))

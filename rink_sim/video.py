@@ -1,10 +1,10 @@
 """Encoding only: the MP4 writer, atomic PNG snapshots and the vertical stack used by ``compare``.
 
 :class:`Mp4Writer` pipes RGB frames to ffmpeg (imageio's ffmpeg plugin, H.264 / yuv420p, so any
-browser or QuickTime plays the file). ffmpeg runs in its own process, so encoding overlaps with the
-drawing of the next frame. The video goes to a temporary file beside the destination and is renamed
-onto it only when the writer closes without error; an exception or Ctrl-C deletes the temporary
-file, so no broken MP4 is ever left behind.
+browser or QuickTime plays the file). ffmpeg runs in its own process and a feeder thread does the
+blocking pipe writes, so encoding overlaps with the drawing of the next frame. The video goes to a
+temporary file beside the destination and is renamed onto it only when the writer closes without
+error; an exception or Ctrl-C deletes the temporary file, so no broken MP4 is ever left behind.
 """
 
 from __future__ import annotations
@@ -13,7 +13,9 @@ import contextlib
 import functools
 import math
 import os
+import queue
 import tempfile
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
@@ -33,34 +35,49 @@ MACRO_BLOCK = 16
 class Mp4Writer:
     """Context manager writing an H.264 MP4 of ``size = (width, height)`` frames at ``fps``.
 
+    ``append`` hands each frame to a feeder thread that pipes it to ffmpeg, so the blocking pipe
+    writes overlap with the drawing of the next frame; at most ``QUEUE_FRAMES`` frames wait.
+    Frames must not be modified after ``append`` (the renderer returns a new array every frame).
+
     Args:
         path: the destination ``.mp4``; its folder must exist and be writable.
         fps: frames per second (the scene's), > 0.
         size: ``(width, height)`` in pixels, both positive multiples of 16.
-        quality: imageio's 0-10 quality scale (10 best); 7 keeps thin lines and text sharp.
-        preset: x264 speed preset; ``veryfast`` keeps encoding ahead of the renderer on 2 cores.
+        crf: x264 constant rate factor (0-51, lower is better); 20 keeps thin lines and small text
+            clean.
+        preset: x264 speed preset; ``superfast`` keeps the encoder ahead of the renderer on a
+            2-core machine (``benchmarks/bench_render.py``).
 
     Raises:
         OutputError: the folder is missing or unwritable (on construction), or ffmpeg fails.
-        ConfigError: a bad ``fps`` or ``size``, or a frame of the wrong shape / dtype.
+        ConfigError: a bad ``fps``, ``size`` or ``crf``, or a frame of the wrong shape / dtype.
     """
 
+    QUEUE_FRAMES = 4
+
     def __init__(self, path: str | os.PathLike[str], fps: float, size: tuple[int, int],
-                 quality: float = 7.0, preset: str = "veryfast") -> None:
+                 crf: int = 20, preset: str = "superfast") -> None:
         self.path = check_output_path(path, "video")
+        where = f"video {str(self.path)!r}"
         if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
-            raise ConfigError(f"video {str(self.path)!r}: fps must be a number > 0, got {fps!r}")
+            raise ConfigError(f"{where}: fps must be a number > 0, got {fps!r}")
         w, h = (int(v) for v in size)
         if w <= 0 or h <= 0 or w % MACRO_BLOCK or h % MACRO_BLOCK:
-            raise ConfigError(f"video {str(self.path)!r}: frame size {w}x{h}; allowed positive "
-                              f"multiples of {MACRO_BLOCK}")
+            raise ConfigError(f"{where}: frame size {w}x{h}; allowed positive multiples of "
+                              f"{MACRO_BLOCK}")
+        if not (isinstance(crf, int) and 0 <= crf <= 51):
+            raise ConfigError(f"{where}: crf must be an int in [0, 51], got {crf!r}")
         self.fps = float(fps)
         self.size = (w, h)
-        self.quality = quality
+        self.crf = crf
         self.preset = preset
         self.frames_written = 0
+        self._where = where
         self._tmp: Path | None = None
         self._writer: Any = None
+        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=self.QUEUE_FRAMES)
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
 
     def __enter__(self) -> Mp4Writer:
         import imageio.v2 as iio
@@ -72,28 +89,52 @@ class Mp4Writer:
         try:
             self._writer = iio.get_writer(
                 self._tmp, format="FFMPEG", mode="I", fps=self.fps, codec="libx264",
-                pixelformat="yuv420p", quality=self.quality, macro_block_size=MACRO_BLOCK,
-                ffmpeg_params=["-preset", self.preset], ffmpeg_log_level="error",
+                pixelformat="yuv420p", quality=None, macro_block_size=MACRO_BLOCK,
+                ffmpeg_params=["-preset", self.preset, "-crf", str(self.crf)],
+                ffmpeg_log_level="error",
             )
+            self._thread = threading.Thread(target=self._feed, name="mp4-feeder", daemon=True)
+            self._thread.start()
         except BaseException:
             self._discard()
             raise
         return self
 
+    def _feed(self) -> None:
+        """Feeder thread: pipe queued frames to ffmpeg until the ``None`` sentinel."""
+        while True:
+            image = self._queue.get()
+            if image is None:
+                return
+            if self._error is not None:
+                continue  # keep draining so append() never blocks on a dead encoder
+            try:
+                self._writer.append_data(image)
+            except BaseException as e:  # reported to the main thread by append / close
+                self._error = e
+
+    def _check(self) -> None:
+        if self._error is not None:
+            raise OutputError(f"{self._where}: ffmpeg stopped after {self.frames_written} "
+                              f"frames: {self._error}") from self._error
+
     def append(self, image: np.ndarray) -> None:
-        """Encode one (height, width, 3) uint8 frame."""
-        if self._writer is None:
-            raise OutputError(f"video {str(self.path)!r}: append() outside the 'with' block")
+        """Queue one (height, width, 3) uint8 frame for encoding."""
+        if self._thread is None:
+            raise OutputError(f"{self._where}: append() outside the 'with' block")
         w, h = self.size
         if image.shape != (h, w, 3) or image.dtype != np.uint8:
-            raise ConfigError(f"video {str(self.path)!r}: frame {self.frames_written} has shape "
+            raise ConfigError(f"{self._where}: frame {self.frames_written} has shape "
                               f"{image.shape} {image.dtype}; allowed ({h}, {w}, 3) uint8")
-        try:
-            self._writer.append_data(image)
-        except OSError as e:
-            raise OutputError(f"video {str(self.path)!r}: ffmpeg stopped at frame "
-                              f"{self.frames_written}: {e}") from e
+        self._check()
+        self._queue.put(np.ascontiguousarray(image))
         self.frames_written += 1
+
+    def _stop_feeder(self) -> None:
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
@@ -103,11 +144,13 @@ class Mp4Writer:
         if self._tmp is None:
             return
         try:
+            self._stop_feeder()
+            self._check()
             self._writer.close()
             self._writer = None
             if self.frames_written == 0:
-                raise OutputError(f"video {str(self.path)!r}: no frames were written; the run "
-                                  "produced nothing to encode")
+                raise OutputError(f"{self._where}: no frames were written; the run produced "
+                                  "nothing to encode")
             os.replace(self._tmp, self.path)
             self._tmp = None
         except OSError as e:
@@ -118,13 +161,20 @@ class Mp4Writer:
             raise
 
     def _discard(self) -> None:
-        """Stop ffmpeg (ignoring its errors) and delete the temporary file."""
+        """Drop queued frames, stop the feeder and ffmpeg (errors ignored), delete the file."""
         try:
+            if self._thread is not None:
+                self._error = self._error or OutputError("discarded")  # feeder skips the rest
+                with contextlib.suppress(Exception):
+                    while True:
+                        self._queue.get_nowait()
+                self._stop_feeder()
             if self._writer is not None:
                 with contextlib.suppress(Exception):
                     self._writer.close()
         finally:
             self._writer = None
+            self._thread = None
             if self._tmp is not None:
                 with contextlib.suppress(OSError):
                     self._tmp.unlink()
