@@ -20,7 +20,8 @@ on every rink (they are not scaled by the density mapping).
 * **Goal-side positioning**: an attacker is covered goal-side when a defender lies within
   :data:`GOAL_SIDE_RADIUS` = 1.5 m of the segment from the attacker to the density goal point
   ``P_goal`` and strictly closer to ``P_goal`` than the attacker.
-* **Marking distance**: each attacker's distance to its nearest defender.
+* **Marking distance**: each attacker's distance to its nearest defender; also over the attackers
+  in the defensive half only (``x <=`` the density half line), where the defence is at work.
 * **Defenders in the house**: how many defenders stand in Y (the zone-ness measure of a p-sweep).
 * **Matched distance** (scenes with real defenders): per frame, the optimal assignment
   (:func:`scipy.optimize.linear_sum_assignment`, Euclidean cost) between the simulated defenders
@@ -301,6 +302,7 @@ def evaluate_trace(trace_path: str | Path, scene: Scene | None = None,
         if real is not None:
             out["matched_distance"][k] = matched_distance(d, real[fr.frames[k]])
     lane_frames = np.isfinite(out["in_house_receivers"])
+    half = np.isfinite(near) & (fr.att[..., 0] <= geom.half_x)
     summary = {
         "frames": float(n_k),
         "duration_s": float(fr.t[-1] - fr.t[0]),
@@ -314,6 +316,7 @@ def evaluate_trace(trace_path: str | Path, scene: Scene | None = None,
         "lane_block_rate": _ratio(out["lanes_blocked"], out["in_house_receivers"]),
         "goal_side": _mean(covered),
         "marking_distance": _mean(near),
+        "marking_distance_half": _mean(near[half]),
         "defenders_in_house": _mean(out["defenders_in_house"]),
         "matched_distance": _mean(out["matched_distance"]),
         "centroid_check_m": cent_err,
@@ -401,6 +404,7 @@ SUMMARY_LABELS: tuple[tuple[str, str, str], ...] = (
     ("lane_frames", "frames with a holder and an in-house receiver", "frames"),
     ("goal_side", f"attackers with a defender goal-side ({GOAL_SIDE_RADIUS:g} m)", "share"),
     ("marking_distance", "marking distance (nearest defender)", "m"),
+    ("marking_distance_half", "marking distance, attackers in the defensive half", "m"),
     ("defenders_in_house", "defenders in the house, mean", "count"),
     ("matched_distance", "simulated vs real defenders, matched", "m"),
     ("centroid_check_m", "self-check: |centroid - trace cent|, max", "m"),
@@ -422,11 +426,13 @@ def format_table(metrics: Metrics) -> str:
     w1 = max(len(r[1]) for r in rows)
     lines = [head] + [f"  {a:<{w0}}  {b:>{w1}}  {c}" for a, b, c in rows]
     lines.append("")
-    lines.append(f"  {'attacker':<10}{'frames':>8}{'marking [m]':>13}{'goal-side':>11}"
-                 f"{'lane blocked':>14}")
+    wa = max([8, *(len(a) for a in metrics.per_attacker)])
+    lines.append(f"  {'attacker':<{wa}}  {'frames':>6}  {'marking [m]':>11}  {'goal-side':>9}"
+                 f"  {'lane blocked':>12}")
     for a, d in metrics.per_attacker.items():
-        lines.append(f"  {a:<10}{int(d['frames_present']):>8}{_fmt(d['marking_distance']):>13}"
-                     f"{_fmt(d['goal_side']):>11}{_fmt(d['lane_blocked']):>14}")
+        lines.append(f"  {a:<{wa}}  {int(d['frames_present']):>6}  "
+                     f"{_fmt(d['marking_distance']):>11}  {_fmt(d['goal_side']):>9}  "
+                     f"{_fmt(d['lane_blocked']):>12}")
     return "\n".join(lines)
 
 

@@ -52,7 +52,7 @@ PLOTTED: tuple[tuple[str, str, str], ...] = (
     ("house_protection", "house phi-mass within 2 m of a defender", "share"),
     ("lane_block_rate", "in-house lanes blocked", "share"),
     ("goal_side", "attackers with a defender goal-side", "share"),
-    ("coverage_cost_mean", "coverage cost J, mean (eq. 3)", "m^2"),
+    ("coverage_cost_mean", "coverage cost J, mean (eq. 3; phi grows with p)", "m^2"),
 )
 """(summary key, panel title, unit) of the panels of :func:`plot_sweep`."""
 

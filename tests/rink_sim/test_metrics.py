@@ -140,6 +140,14 @@ def test_marking_distance_by_hand(tmp_path):
     assert m.summary["marking_distance"] == pytest.approx(2.5)
 
 
+def test_marking_distance_in_the_defensive_half(tmp_path):
+    # A1 is 5 m from D1; A2 at x = 40 (beyond the paper's half line x = 30) is 10 m from D5
+    att = {"A1": [(10.0, 10.0)], "A2": [(40.0, 13.0)]}
+    m = run(tmp_path, att, [None], [[(13.0, 14.0)] + FAR[1:4] + [(40.0, 3.0)]])
+    assert m.summary["marking_distance"] == pytest.approx(7.5)
+    assert m.summary["marking_distance_half"] == pytest.approx(5.0)
+
+
 def test_absent_attacker_is_left_out(tmp_path):
     att = {"A1": [(10.0, 10.0)] * 2, "A2": [(20.0, 20.0), (math.nan, math.nan)]}
     defs = [[(13.0, 14.0), (20.0, 22.0)] + FAR[:3]] * 2

@@ -34,7 +34,7 @@ def test_sweep_runs_one_row_per_p_in_order(finland, tmp_path):
         kept = json.loads((tmp_path / f"finland_p{p:g}.metrics.json").read_text())
         assert kept["summary"]["marking_distance"] == pytest.approx(summary["marking_distance"])
         # the recomputed density is the controller's: centroids agree with the trace
-        assert summary["centroid_check_m"] < 0.01
+        assert summary["centroid_check_m"] < 0.02  # the controller sums in float32
 
     table = format_sweep_table(rows, "t")
     assert table.splitlines()[0] == "t" and len(table.splitlines()) == 2 + len(ps)
