@@ -68,7 +68,10 @@ def _pairs(n: int) -> tuple[np.ndarray, ...]:
 def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``[a[i, c], b[i, c])`` of grid column c owned by defender i (eq. 2), (n, nx) each.
 
-    Ties go to the lowest index. Defenders whose y differ by less than 1e-12 m count as level.
+    Ties go to the lowest index (cell centres within 1e-9 rows of a bisector count as on it).
+    Defenders whose y differ by less than 1e-12 m count as level. The runs of a column partition
+    it except, conceivably, where rounding splits a three-way tie near the snapping threshold;
+    :func:`cell_mass_centroid` checks and then falls back to the cell-by-cell rule.
     """
     pre = _columns(lay)
     n, ny, xs = len(x), lay.ny, pre.xs
@@ -88,13 +91,16 @@ def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     sg = np.where(dy > 0, 1.0, -1.0)
     inv = sg * pre.inv_h / np.where(level, 1.0, dy)
     bound = (rhs_c * inv + sg * pre.t0)[:, None] - (dx * inv)[:, None] * xs
+    # snap to 1e-9 rows: a cell centre on a bisector (a tie) is then seen exactly by every pair,
+    # also where three bisectors meet, so the tie-break stays consistent
+    np.round(bound, 9, out=bound)
     np.floor(bound, out=bound)
     bound *= sg[:, None]
     bound += (sg > 0)[:, None]
     np.clip(bound, 0.0, ny, out=bound)
     if level.any():
         # constraint independent of y: i keeps the whole column iff dx x <= rhs_c
-        keep_i = dx[level][:, None] * xs <= rhs_c[level][:, None]
+        keep_i = np.round(dx[level][:, None] * xs - rhs_c[level][:, None], 9) <= 0.0
         bound[level] = np.where(keep_i, float(ny), 0.0)
         sg = np.where(level, 1.0, sg)  # level pairs act like "i below j" with that bound
     # the bound is an upper one for the lower defender of the pair, a lower one for the other

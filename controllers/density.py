@@ -222,23 +222,29 @@ class DensityGrid:
         base = on * distance_gain(pts, geom) * np.where(house, prm.p, 1.0)
         w_goal = on * gaussian(pts, np.asarray(geom.goal), geom.variance(prm.sigma2))
         w_goal *= np.where(house, prm.goal_house_gain * prm.p, 0.0)
-        # (nx, ny) C-contiguous == (ny, nx) column-major
-        self._base_t = _transposed(base, lay.shape)
+        var = geom.variance(prm.sigma2)
+        self._inv2var = 1.0 / (2.0 * var)
+        # (nx, ny) C-contiguous == (ny, nx) column-major; the Gaussians' 1/(2 pi var) lives in F
+        self._base_t = _transposed(base / (2.0 * math.pi * var), lay.shape)
         row_pts = np.column_stack([np.zeros(lay.ny), lay.ys])
         self._row_gain: dict[Alg3Case, np.ndarray] = {}
-        self._goal_t: dict[Alg3Case, np.ndarray] = {}
+        self._goal: dict[Alg3Case, tuple[slice, slice, np.ndarray]] = {}
         for case in Alg3Case:
-            self._row_gain[case] = alg3_attacker_gain(row_pts, case, prm, geom)
-            self._goal_t[case] = _transposed(w_goal * alg3_goal_kept(pts, case, geom), lay.shape)
+            self._row_gain[case] = alg3_attacker_gain(row_pts, case, prm, geom).astype(np.float32)
+            goal_t = _transposed(w_goal * alg3_goal_kept(pts, case, geom), lay.shape)
+            cols, rows = np.nonzero(goal_t)  # the goal term lives in the house only
+            box = (slice(0, 0), slice(0, 0))
+            if len(cols):
+                box = (slice(cols.min(), cols.max() + 1), slice(rows.min(), rows.max() + 1))
+            self._goal[case] = (*box, np.ascontiguousarray(goal_t[box]))
         x0, x1, y0, y1 = geom.blue_box
         cols = np.flatnonzero((lay.xs >= x0) & (lay.xs <= x1))
         rows = np.flatnonzero((lay.ys >= y0) & (lay.ys <= y1))
         self._box = (slice(0, 0), slice(0, 0))
         if len(cols) and len(rows):
             self._box = (slice(cols[0], cols[-1] + 1), slice(rows[0], rows[-1] + 1))
-        var = geom.variance(prm.sigma2)
-        self._inv2var = 1.0 / (2.0 * var)
-        self._norm = 1.0 / (2.0 * math.pi * var)
+        self._coords = np.concatenate([lay.xs, lay.ys]).astype(np.float32)
+        self._goal_xy = np.asarray(geom.goal, dtype=float)
 
     def empty(self) -> np.ndarray:
         """An uninitialised (ny, nx) column-major float32 array to pass as ``out``."""
@@ -254,6 +260,9 @@ class DensityGrid:
         """phi on the grid, a (ny, nx) float32 array (row = y, column-major storage).
 
         Written into ``out`` (from :meth:`empty`) if given.
+
+        Raises:
+            ValueError: bad attackers / velocities / puck holder, or an unsuitable ``out``.
         """
         att, vel = check_attackers(attackers, attacker_vel, puck_holder)
         lay = self.layout
@@ -263,33 +272,49 @@ class DensityGrid:
               or not out.T.flags.c_contiguous):
             raise ValueError(f"DensityGrid.phi: out must be a column-major float32 {lay.shape} "
                              "array (see DensityGrid.empty)")
+        return self.phi_unchecked(att, vel, puck_holder, out)
+
+    def phi_unchecked(
+        self, att: np.ndarray, vel: np.ndarray, puck_holder: int | None, out: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`phi` for inputs already validated (a :class:`controllers.command.State`)."""
         out_t = out.T
+        nx, m = self.layout.nx, len(att)
         case = alg3_case(att, puck_holder, self.geometry)
-        if len(att) == 0:
-            np.copyto(out_t, self._goal_t[case])
+        gc, gr, goal = self._goal[case]
+        if m == 0:
+            out_t.fill(0.0)
+            out_t[gc, gr] = goal
             return out
-        centres = weight_centres(att, vel, self.geometry)
-        # 1-D Gaussian factors, exponent capped at 27 (see the class docstring)
-        ex = (lay.xs[:, None] - centres[:, 0]) ** 2 * self._inv2var  # (nx, m)
-        ey = (lay.ys[None, :] - centres[:, 1:]) ** 2 * self._inv2var  # (m, ny)
-        np.minimum(ex, 27.0, out=ex)
-        np.minimum(ey, 27.0, out=ey)
-        right = np.exp(-ex) * self._norm  # R^T: (nx, m)
-        gain = np.ones((len(att), 1))
-        if puck_holder is None:
-            left = np.exp(-ey) * self._row_gain[case]  # L^T: (m, ny)
-        else:
-            gain[puck_holder] = 0.0
-            left = np.exp(-ey) * (self._row_gain[case] * gain + (1.0 - gain))
-        right = right.astype(np.float32)
-        left = left.astype(np.float32)
+        # weight centres (eq. 22)
+        to_goal = self._goal_xy - att
+        dist = np.hypot(to_goal[:, 0], to_goal[:, 1])
+        centres = att + vel
+        centres += to_goal * np.divide(self.geometry.goal_offset, dist, out=np.zeros(m),
+                                       where=dist > 0)[:, None]
+        # 1-D Gaussian factors exp(-(q - c)^2 / 2 var), exponent capped at 27 (class docstring)
+        ex = np.empty((m, len(self._coords)), dtype=np.float32)
+        np.subtract(self._coords[:nx], centres[:, :1], out=ex[:, :nx])
+        np.subtract(self._coords[nx:], centres[:, 1:], out=ex[:, nx:])
+        ex *= ex
+        ex *= -self._inv2var
+        np.maximum(ex, -27.0, out=ex)
+        np.exp(ex, out=ex)
+        right, left = ex[:, :nx].T, ex[:, nx:]  # R^T (nx, m), L^T (m, ny)
+        if case is not Alg3Case.NONE:  # Alg. 3 gain of the others' weights, a function of y
+            keep = None if puck_holder is None else left[puck_holder].copy()
+            left *= self._row_gain[case]
+            if keep is not None:
+                left[puck_holder] = keep
         np.matmul(right, left, out=out_t)
         cols, rows = self._box
-        if cols.stop > cols.start:
-            box_gain = (self.params.blue_gain * gain + (1.0 - gain)).astype(np.float32)
+        if cols.stop > cols.start:  # blue-line box: the others' weights * blue_gain
+            box_gain = np.full((m, 1), self.params.blue_gain, dtype=np.float32)
+            if puck_holder is not None:
+                box_gain[puck_holder] = 1.0
             out_t[cols, rows] = right[cols] @ (left[:, rows] * box_gain)
         out_t *= self._base_t
-        out_t += self._goal_t[case]
+        out_t[gc, gr] += goal
         return out
 
 

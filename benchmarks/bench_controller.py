@@ -1,0 +1,89 @@
+"""Benchmark: one full ``Controller.command()`` against the plain per-paper reference.
+
+Five defenders, five attackers in the defensive zone, 0.1 m grid, paper rink; one configuration
+with a pass-cut active and one with the puck holder low in the zone (Alg. 3's branch). Both
+implementations run in the same process, interleaved in rounds, and each step is timed with
+``time.perf_counter``; the medians are reported with their ratio and the largest centroid
+difference [m]. Targets (issue 2): >= 25x faster, centroids within 1 cm, <= 0.4 ms per step.
+
+Run: ``.venv/bin/python benchmarks/bench_controller.py [--rounds 3] [--steps 2000]``.
+The machine is shared: the load average is printed next to the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from reference_controller import ReferenceController  # noqa: E402
+
+from controllers.command import Controller, State  # noqa: E402
+
+CONFIGS = {
+    "pass-cut active": State(
+        defenders=np.array([[7.3, 12.1], [9.2, 18.4], [14.1, 15.3], [20.2, 8.1], [22.3, 22.2]]),
+        attackers=np.array([[8.2, 10.3], [12.1, 19.6], [18.4, 14.2], [6.5, 22.1], [25.3, 5.2]]),
+        attacker_vel=np.array([[0.5, 0.2], [-1.0, 0.3], [0.2, -0.4], [0.0, 0.0], [1.0, 1.0]]),
+        puck_holder=2,
+    ),
+    "puck holder low (Alg. 3)": State(
+        defenders=np.array([[6.1, 9.4], [8.7, 16.8], [12.9, 12.2], [16.4, 20.5], [21.0, 9.9]]),
+        attackers=np.array([[7.6, 6.2], [11.8, 17.1], [17.3, 12.4], [9.4, 24.0], [24.1, 16.3]]),
+        attacker_vel=np.array([[-0.8, 0.6], [0.4, -0.2], [-0.5, 0.1], [0.3, -0.9], [-1.2, 0.0]]),
+        puck_holder=0,
+    ),
+}
+
+
+def _median_ms(fn, state: State, steps: int) -> float:
+    times = []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        fn(state)
+        times.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(times)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=2000, help="fast steps per round")
+    ap.add_argument("--ref-steps", type=int, default=20, help="reference steps per round")
+    args = ap.parse_args()
+
+    fast = Controller()
+    ref = ReferenceController()
+    print(f"grid {fast.grid.layout.ny} x {fast.grid.layout.nx} cells of "
+          f"{fast.params.grid} m; {os.cpu_count()} CPUs; load average before: "
+          + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
+    for name, state in CONFIGS.items():
+        cmd, res = fast.command(state), ref.command(state)
+        dcent = float(np.max(np.abs(cmd.cent - res.cent)))
+        du = float(np.max(np.abs(cmd.u - res.u)))
+        pairs = [(i, int(t)) for i, t in enumerate(cmd.target) if t >= 0]
+        print(f"\n[{name}] pass-cut pairs (defender, attacker): {pairs}")
+        fast_ms, ref_ms = [], []
+        for k in range(args.rounds):
+            fast.command(state)  # warm
+            fast_ms.append(_median_ms(fast.command, state, args.steps))
+            ref_ms.append(_median_ms(ref.command, state, args.ref_steps))
+            print(f"  round {k + 1}: fast {fast_ms[-1]:.3f} ms/step, reference "
+                  f"{ref_ms[-1]:.2f} ms/step, ratio {ref_ms[-1] / fast_ms[-1]:.1f}x")
+        f, r = statistics.median(fast_ms), statistics.median(ref_ms)
+        print(f"  median: fast {f:.3f} ms/step, reference {r:.2f} ms/step, ratio {r / f:.1f}x; "
+              f"largest centroid difference {dcent:.2e} m; largest command difference "
+              f"{du:.2e} m/s")
+    print("\nload average after: " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
