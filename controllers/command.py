@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers import cbf, passcut
-from controllers.coverage import cell_mass_centroid, u_nom
+from controllers.coverage import cell_mass_centroid_unchecked, u_nom
 from controllers.density import DensityGrid
 from controllers.geometry import DensityGeometry
 from controllers.params import ClampMode, Params
@@ -149,9 +149,9 @@ class Controller:
         prm = self.params
         x, att, vel, pu = state.defenders, state.attackers, state.attacker_vel, state.puck_holder
         n = len(x)
-        phi = self.grid.phi(att, vel, pu, out=self._phi)
+        phi = self.grid.phi_unchecked(att, vel, pu, self._phi)  # State validated its arrays
         self._has_phi = True
-        mass, cent = cell_mass_centroid(self.grid, phi, x)
+        mass, cent = cell_mass_centroid_unchecked(self.grid.layout, phi, x)
         un = u_nom(x, cent, prm.k)
         u = un.copy()
         target = np.full(n, -1, dtype=np.intp)

@@ -127,13 +127,21 @@ def cell_mass_centroid(
     """
     lay = grid.layout if isinstance(grid, DensityGrid) else grid
     x = np.asarray(defenders, dtype=float).reshape(-1, 2)
-    n, ny = len(x), lay.ny
+    n = len(x)
     if n == 0:
         raise ValueError("defenders: shape (0, 2); allowed (n, 2) with n >= 1")
     if not np.all(np.isfinite(x)):
         raise ValueError(f"defenders: non-finite value(s) in {x.tolist()}; allowed finite only")
     if phi.shape != lay.shape:
         raise ValueError(f"phi: shape {phi.shape}; allowed the grid's {lay.shape}")
+    return cell_mass_centroid_unchecked(lay, phi, x)
+
+
+def cell_mass_centroid_unchecked(
+    lay: GridLayout, phi: np.ndarray, x: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`cell_mass_centroid` for validated input (finite float (n, 2) ``x``, n >= 1)."""
+    n, ny = len(x), lay.ny
     pre = _columns(lay)
     flat = phi.T.reshape(-1)  # column-major cells: no copy for DensityGrid.phi output
     if flat.dtype not in (np.float32, np.float64):

@@ -133,7 +133,7 @@ class Params:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"Params: unknown field(s) {unknown}; allowed {sorted(known)}")
-        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        kw: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
         return cls(**kw)
 
 
@@ -158,7 +158,7 @@ def _finite_tuple(name: str, value: object, n: int) -> tuple[float, ...]:
 
 def _enum(name: str, value: object, enum: type[StrEnum]) -> Any:
     try:
-        return enum(value)
+        return enum(value)  # type: ignore[arg-type]
     except ValueError:
         allowed = [m.value for m in enum]
         raise ValueError(f"Params.{name}: got {value!r}; allowed one of {allowed}") from None
