@@ -4,15 +4,17 @@ The renderer reads frames; it never touches the physics (no pymunk here). It dra
 
 1. the static layers (:mod:`rink_sim.render_rink`, pre-rendered once): ice, house area Y, markings;
 2. the density φ of the frame (paper eqs. 22-30) as a translucent heatmap over the ice where φ
-   lives (x <= the half line), with the markings laid back on top of it;
+   lives (x <= the half line), under the markings;
 3. the Voronoi cell edges of the defenders (eq. 5), the pass-cut lanes puck holder -> receiver with
    the CBF ellipse of each paired defender (eqs. 31-36, Alg. 2), short trails, the recorded
-   defenders as hollow dashed "ghosts", velocity arrows, the players (defenders blue, puck holder
-   orange, other attackers red: the paper's colours, §6) with their ids, and the puck;
+   defenders as hollow dashed "ghosts", velocity arrows, the puck (under the players: hidden
+   while carried), the players (defenders blue, puck holder orange, other attackers red: the
+   paper's colours, §6) with their ids;
 4. the clock in the title bar (scene name, p and the legend are static).
 
-Dynamic vector graphics are drawn at twice the frame size and box-filtered down (``antialias``);
-``benchmarks/bench_render.py`` measures what that costs.
+The static layers, discs and text are antialiased; the dynamic lines only with ``antialias``
+(drawn at twice the frame size and box-filtered down), which ``benchmarks/bench_render.py`` shows
+costs about as much as all the rest of the drawing.
 """
 
 from __future__ import annotations
@@ -134,7 +136,7 @@ class Renderer:
                                                          house_visible=opts.house)
         self._ss = 2 if opts.antialias else 1
         u = self.layout.unit * self._ss
-        r = 10.5 * u
+        r = 12.0 * u
         self._sprites = {
             "def": st.disc_sprite(r, st.DEFENDER, (255, 255, 255), 2.0 * u, st.BOARDS, 1.0 * u),
             "puck_holder": st.disc_sprite(r, st.PUCK_HOLDER, (255, 255, 255), 2.0 * u, st.BOARDS,
@@ -144,7 +146,7 @@ class Renderer:
             "puck": st.disc_sprite(4.0 * u, st.PUCK, (255, 255, 255), 1.2 * u),
         }
         self._radius = r
-        self._id_size = max(6, int(round(10.5 * u)))
+        self._id_size = max(6, int(round(11.5 * u)))
         self._labelled: dict[tuple[str, str], st.Sprite] = {}
         self._lut = np.array(st.phi_colormap(), dtype=np.uint8).ravel().tolist()
         self._alpha_lut = st.phi_alpha().tolist()
@@ -253,10 +255,16 @@ class Renderer:
         if opts.arrows:
             vel_d = np.asarray(fr.def_vel, dtype=float).reshape(-1, 2)
             vel_a = np.asarray(fr.att_vel, dtype=float).reshape(-1, 2)
-            for pos, vel, col in ((def_pos, vel_d, st.DEFENDER), (att_pos, vel_a, st.ATTACKER)):
-                for q, v in zip(pos, vel, strict=True):
+            for pos, vel, team in ((def_pos, vel_d, "def"), (att_pos, vel_a, "att")):
+                for i, (q, v) in enumerate(zip(pos, vel, strict=True)):
                     if np.all(np.isfinite(q)) and np.all(np.isfinite(v)):
+                        col = st.DEFENDER if team == "def" else \
+                            st.PUCK_HOLDER if i == holder else st.ATTACKER
                         self._arrow(d, tf, u, q, v, col)
+
+        # the puck under the players: hidden while carried (the holder is orange), seen in flight
+        if fr.puck is not None and np.all(np.isfinite(fr.puck)):
+            self._sprites["puck"].paste(canvas, tuple(tf.to_px(np.asarray(fr.puck, dtype=float))))
 
         for i, q in enumerate(att_pos):
             if att_ok[i]:
@@ -265,9 +273,6 @@ class Renderer:
         for i, q in enumerate(def_pos):
             if np.all(np.isfinite(q)):
                 self._player(canvas, tf, q, "def", fr.defender_ids[i])
-
-        if fr.puck is not None and np.all(np.isfinite(fr.puck)):
-            self._sprites["puck"].paste(canvas, tuple(tf.to_px(np.asarray(fr.puck, dtype=float))))
 
     def _player(self, canvas: Image.Image, tf: PixelTransform, q: np.ndarray, key: str,
                 label: str) -> None:

@@ -151,6 +151,7 @@ class Mp4Writer:
             if self.frames_written == 0:
                 raise OutputError(f"{self._where}: no frames were written; the run produced "
                                   "nothing to encode")
+            _publishable(self._tmp)
             os.replace(self._tmp, self.path)
             self._tmp = None
         except OSError as e:
@@ -193,6 +194,7 @@ def write_png(path: str | os.PathLike[str], image: np.ndarray) -> Path:
                           "allowed (H, W, 3) uint8")
     with atomic_path(path, "snapshot") as tmp:
         Image.fromarray(arr, "RGB").save(tmp, format="PNG", optimize=True)
+        _publishable(tmp)
     return Path(path)
 
 
@@ -217,6 +219,16 @@ def stack_vertical(images: Sequence[np.ndarray], labels: Sequence[str]) -> np.nd
         panel[: im.shape[0], x : x + im.shape[1]] = im[..., :3]
         rows.append(panel)
     return np.ascontiguousarray(np.concatenate(rows, axis=0))
+
+
+def _publishable(path: Path) -> None:
+    """Give a temporary file (created 0600) the permissions a plain ``open()`` would: 0666 & ~umask.
+
+    Videos and snapshots are meant to be shared (a web folder, a coach's laptop).
+    """
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)
 
 
 def _round16(n: int) -> int:
