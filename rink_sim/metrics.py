@@ -119,18 +119,25 @@ def matched_distance(simulated: np.ndarray, real: np.ndarray) -> float:
     return float(cost[rows, cols].mean())
 
 
-def coverage_terms(points: np.ndarray, mass: np.ndarray, defenders: np.ndarray
+def coverage_terms(xs: np.ndarray, ys: np.ndarray, mass: np.ndarray, defenders: np.ndarray
                    ) -> tuple[float, np.ndarray, np.ndarray]:
     """Eq. 3 on a grid: ``J = sum_q min_i |q - x_i|^2 * mass(q)`` with ``mass = phi * h^2``.
 
-    Also returns each grid point's nearest distance^2 and owner (lowest index on a tie, eq. 2).
+    The grid points are ``(xs[c], ys[r])``, flattened row-major (``mass`` is (ny*nx,), as
+    ``phi.ravel()`` of a (ny, nx) grid). Also returns each point's squared distance to its nearest
+    defender and that defender's index (the first on a tie: eq. 2 with the lowest index).
     """
     d = np.asarray(defenders, float).reshape(-1, 2)
-    dx = points[:, 0][None, :] - d[:, :1]
-    dy = points[:, 1][None, :] - d[:, 1:]
-    d2 = dx * dx + dy * dy  # (n, N)
-    owner = np.argmin(d2, axis=0)  # the first minimum: lowest index on a tie
-    best = np.take_along_axis(d2, owner[None, :], axis=0)[0]
+    dx2 = (np.asarray(xs, float)[None, :] - d[:, :1]) ** 2  # (n, nx): the grid is separable
+    dy2 = (np.asarray(ys, float)[None, :] - d[:, 1:]) ** 2  # (n, ny)
+    best = dy2[0][:, None] + dx2[0][None, :]
+    owner = np.zeros(best.shape, np.intp)
+    d2 = np.empty_like(best)
+    for i in range(1, len(d)):
+        np.add(dy2[i][:, None], dx2[i][None, :], out=d2)
+        np.copyto(owner, i, where=d2 < best)  # strictly closer: a tie stays with the lower index
+        np.minimum(best, d2, out=best)
+    best, owner = best.ravel(), owner.ravel()
     return float(np.dot(best, mass)), best, owner
 
 
@@ -276,7 +283,7 @@ def evaluate_trace(trace_path: str | Path, scene: Scene | None = None,
         h_idx = int(np.searchsorted(present, h)) if h >= 0 else None
         phi = grid.phi(a, vel[fr.frames[k], present], h_idx).ravel().astype(float)
         mass = phi * lay.cell_area
-        out["coverage_cost"][k], d2, owner = coverage_terms(pts, mass, d)
+        out["coverage_cost"][k], d2, owner = coverage_terms(lay.xs, lay.ys, mass, d)
         house_mass = mass[house].sum()
         if house_mass > 0:
             out["house_protection"][k] = mass[house & (d2 <= HOUSE_RADIUS**2)].sum() / house_mass

@@ -194,21 +194,16 @@ def test_no_real_defenders_means_no_matched_distance(tmp_path):
 
 
 # ------------------------------------------------------------------ coverage cost J (eq. 3)
-def unit_square(n: int) -> np.ndarray:
-    c = (np.arange(n) + 0.5) / n
-    xx, yy = np.meshgrid(c, c)
-    return np.column_stack([xx.ravel(), yy.ravel()])
-
-
 def test_coverage_cost_uniform_square_by_hand():
     # phi = 1 on [0, 1]^2.  One defender at the centre: J = int (x-.5)^2 + (y-.5)^2 = 1/6.
     # Two at (.25, .5), (.75, .5): each half [0, .5] x [0, 1] gives .5^3/12 + .5/12 -> J = 5/48.
-    pts = unit_square(200)
-    mass = np.full(len(pts), 1.0 / len(pts))
-    assert coverage_terms(pts, mass, np.array([[0.5, 0.5]]))[0] == pytest.approx(1 / 6, rel=1e-4)
-    j2, _, owner = coverage_terms(pts, mass, np.array([[0.25, 0.5], [0.75, 0.5]]))
+    c = (np.arange(200) + 0.5) / 200  # midpoints of 200 x 200 cells
+    mass = np.full(200 * 200, 1.0 / 200**2)
+    assert coverage_terms(c, c, mass, np.array([[0.5, 0.5]]))[0] == pytest.approx(1 / 6, rel=1e-4)
+    j2, _, owner = coverage_terms(c, c, mass, np.array([[0.25, 0.5], [0.75, 0.5]]))
     assert j2 == pytest.approx(5 / 48, rel=1e-4)
-    assert np.array_equal(owner, (pts[:, 0] > 0.5).astype(int))
+    x_of_point = np.tile(c, 200)  # row-major: x varies fastest
+    assert np.array_equal(owner, (x_of_point > 0.5).astype(int))
 
 
 def test_coverage_cost_and_house_protection_against_plain_integration(tmp_path):
