@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import math
@@ -16,6 +17,7 @@ from controllers.params import Params
 from rink_sim.errors import DataError
 from rink_sim.metrics import (
     PER_FRAME_COLUMNS,
+    add_evaluate_parser,
     coverage_terms,
     evaluate_trace,
     format_table,
@@ -27,7 +29,7 @@ from rink_sim.metrics import (
     write_metrics,
 )
 from rink_sim.rink import Rink
-from rink_sim.scene import Scene
+from rink_sim.scene import Scene, save_scene
 from rink_sim.trace import COLUMNS
 
 FAR = [(40.0, 3.0), (45.0, 27.0), (50.0, 15.0), (55.0, 8.0), (55.0, 22.0)]
@@ -292,3 +294,18 @@ def test_trace_without_sidecar_needs_a_scene(tmp_path):
     path = write_csv(tmp_path / "t.trace.csv", scene, [FAR])
     with pytest.raises(DataError, match="pass the scene"):
         evaluate_trace(path)
+
+
+# ------------------------------------------------------------------ command line
+def test_evaluate_subcommand_prints_and_writes(tmp_path, capsys):
+    scene = make_scene({"H": [(20.0, 15.0)], "R": [(12.0, 15.0)]}, ["H"])
+    scene_path = save_scene(scene, tmp_path / "hand.json")
+    trace = write_csv(tmp_path / "hand.trace.csv", scene, [[(16.0, 15.0)] + FAR[:4]])
+    parser = argparse.ArgumentParser()
+    add_evaluate_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["evaluate", str(trace), "--scene", str(scene_path)])
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    assert "in-house lanes within 1 m of a defender" in out and "hand.metrics.json" in out
+    doc = json.loads((tmp_path / "hand.metrics.json").read_text())
+    assert doc["summary"]["lane_block_rate"] == 1.0

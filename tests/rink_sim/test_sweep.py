@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import math
@@ -11,7 +12,14 @@ from PIL import Image
 
 from rink_sim.errors import ConfigError
 from rink_sim.scene import load_scene
-from rink_sim.sweep import format_sweep_table, plot_sweep, sweep, write_sweep_csv
+from rink_sim.sweep import (
+    add_sweep_parser,
+    cmd_sweep,
+    format_sweep_table,
+    plot_sweep,
+    sweep,
+    write_sweep_csv,
+)
 
 
 @pytest.fixture(scope="module")
@@ -62,3 +70,13 @@ def test_sweep_rejects_bad_arguments(finland, ps, jobs, match):
 def test_sweep_out_must_exist(finland, tmp_path):
     with pytest.raises(ConfigError, match="not an existing folder"):
         sweep(finland, [1.0], duration=1.0, out=tmp_path / "missing")
+
+
+def test_sweep_subcommand_parses_the_p_list():
+    parser = argparse.ArgumentParser()
+    add_sweep_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["sweep", "--scene", "finland", "--p", "0.5", "2", "--jobs", "1"])
+    assert args.p == [0.5, 2.0] and args.jobs == 1 and args.func is cmd_sweep
+    with pytest.raises(SystemExit) as e:
+        parser.parse_args(["sweep", "--scene", "finland", "--p", "-1"])
+    assert e.value.code == 2
