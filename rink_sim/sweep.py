@@ -37,6 +37,7 @@ SweepRow = tuple[float, dict[str, float]]
 
 TABLE_COLUMNS: tuple[tuple[str, str], ...] = (
     ("marking_distance", "marking [m]"),
+    ("marking_distance_half", "mark. half [m]"),
     ("defenders_in_house", "in house"),
     ("house_protection", "house prot."),
     ("lane_block_rate", "lanes blk"),
