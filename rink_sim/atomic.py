@@ -1,9 +1,9 @@
 """Write files so that an interrupted run never leaves a half-written one behind.
 
-Everything rink_sim writes (trace CSV, JSON sidecars, metrics, scenes, PNGs) goes to a temporary file
-in the destination folder and is renamed over the destination only when complete. A failure or a
-Ctrl-C removes the temporary file. Operating-system errors become :class:`OutputError` with a message
-that names the path and says what to fix.
+Everything rink_sim writes (trace CSV, JSON sidecars, metrics, scenes, PNGs) goes to a temporary
+file in the destination folder and is renamed over the destination only when complete. A failure
+or a Ctrl-C removes the temporary file. Operating-system errors become :class:`OutputError` with a
+message that names the path and says what to fix.
 """
 
 from __future__ import annotations
@@ -24,7 +24,9 @@ def check_output_path(path: str | os.PathLike[str], what: str = "output") -> Pat
     p = Path(path)
     folder = p.parent if str(p.parent) else Path(".")
     if p.exists() and p.is_dir():
-        raise OutputError(f"{what} path {str(p)!r} is a folder; give a file name, e.g. {p / 'run.csv'}")
+        raise OutputError(
+            f"{what} path {str(p)!r} is a folder; give a file name, e.g. {p / 'run.csv'}"
+        )
     if not folder.exists():
         raise OutputError(
             f"{what} folder {str(folder)!r} does not exist; create it first (mkdir -p {folder})"
@@ -39,7 +41,7 @@ def check_output_path(path: str | os.PathLike[str], what: str = "output") -> Pat
 def describe_os_error(path: Path, err: OSError) -> str:
     """One line for an OSError hit while writing ``path``."""
     if err.errno == errno.ENOSPC:
-        return f"no space left on device while writing {str(path)!r}; free some space or write elsewhere"
+        return f"no space left on device writing {str(path)!r}; free some space or write elsewhere"
     if err.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
         return f"permission denied writing {str(path)!r}; choose a writable folder"
     return f"cannot write {str(path)!r}: {err.strerror or err}"
@@ -54,6 +56,7 @@ def atomic_path(path: str | os.PathLike[str], what: str = "output") -> Iterator[
     tmp = Path(tmp_name)
     try:
         yield tmp
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; publish as open() would
         os.replace(tmp, dest)
     except OSError as e:
         _unlink(tmp)
@@ -67,13 +70,19 @@ def atomic_path(path: str | os.PathLike[str], what: str = "output") -> Iterator[
 def atomic_open(
     path: str | os.PathLike[str], mode: str = "w", what: str = "output", **kwargs: object
 ) -> Iterator[IO]:
-    """``open()`` a temporary file beside ``path``; it replaces ``path`` only if the block succeeds."""
+    """``open()`` a temporary file beside ``path``; it replaces ``path`` if the block succeeds."""
     with atomic_path(path, what) as tmp:
         try:
             with open(tmp, mode, **kwargs) as fh:  # type: ignore[call-overload]
                 yield fh
         except OSError as e:
             raise OutputError(describe_os_error(Path(path), e)) from e
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _unlink(p: Path) -> None:

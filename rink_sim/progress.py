@@ -46,7 +46,10 @@ class Progress:
         bar = "#" * int(frac * width) + "-" * (width - int(frac * width))
         elapsed = now - self.start
         eta = elapsed / frac - elapsed if frac > 0 else float("nan")
-        return f"{self.label} [{bar}] {self.done}/{self.total} {elapsed:5.1f}s elapsed, ~{eta:4.1f}s left"
+        return (
+            f"{self.label} [{bar}] {self.done}/{self.total} "
+            f"{elapsed:5.1f}s elapsed, ~{eta:4.1f}s left"
+        )
 
     def close(self) -> None:
         if self.enabled and self.tty:

@@ -54,7 +54,16 @@ class RunResult:
 
 def package_versions() -> dict[str, str]:
     out = {"python": platform.python_version(), "rink_sim": __version__}
-    for name in ("numpy", "scipy", "pymunk", "qpsolvers", "piqp", "imageio", "imageio-ffmpeg", "pillow"):
+    for name in (
+        "numpy",
+        "scipy",
+        "pymunk",
+        "qpsolvers",
+        "piqp",
+        "imageio",
+        "imageio-ffmpeg",
+        "pillow",
+    ):
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
@@ -121,11 +130,15 @@ def run_scene(
     if outputs.snapshot_t is not None:
         t_max = (sim.n_frames - 1) / scene.fps
         if not 0 <= outputs.snapshot_t <= t_max:
-            raise ConfigError(f"--snapshot {outputs.snapshot_t} s is outside the run [0, {t_max:.2f}] s")
+            raise ConfigError(
+                f"--snapshot {outputs.snapshot_t} s is outside the run [0, {t_max:.2f}] s"
+            )
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
         trace = stack.enter_context(TraceWriter(outputs.trace)) if outputs.trace else None
-        sink = stack.enter_context(_visual_sink(sim, outputs, render_options)) if want_frames else None
+        sink = (
+            stack.enter_context(_visual_sink(sim, outputs, render_options)) if want_frames else None
+        )
         bar = stack.enter_context(Progress(sim.n_frames, f"{scene.name}", enabled=progress))
         for fr in sim:
             if trace is not None:
@@ -147,11 +160,20 @@ def _visual_sink(sim: Simulation, outputs: RunOutputs, render_options: Any) -> I
     from rink_sim.video import Mp4Writer, write_png
 
     opts = render_options if render_options is not None else RenderOptions()
-    renderer = Renderer(sim.scene.rink, opts, scene_name=sim.scene.name, p=sim.params.p,
-                        geometry=sim.scene.rink.density_geometry())
-    snap_frame = None if outputs.snapshot_t is None else int(round(outputs.snapshot_t * sim.scene.fps))
+    renderer = Renderer(
+        sim.scene.rink,
+        opts,
+        scene_name=sim.scene.name,
+        p=sim.params.p,
+        geometry=sim.scene.rink.density_geometry(),
+        grid=sim.params.grid,
+        cbf_d=sim.params.d,
+    )
+    snap_frame = (
+        None if outputs.snapshot_t is None else int(round(outputs.snapshot_t * sim.scene.fps))
+    )
     history: list[TraceFrame] = []
-    keep = max(1, int(round(opts.trail_seconds * sim.scene.fps))) if hasattr(opts, "trail_seconds") else 30
+    keep = max(1, int(round(opts.trail_seconds * sim.scene.fps)))
     with contextlib.ExitStack() as stack:
         writer = None
         if outputs.video is not None:
@@ -168,3 +190,80 @@ def _visual_sink(sim: Simulation, outputs: RunOutputs, render_options: Any) -> I
                 del history[0]
 
         yield sink
+
+
+@dataclass(frozen=True)
+class CompareResult:
+    scene: str
+    ps: tuple[float, ...]
+    n_frames: int
+    wall_seconds: float
+    video: Path
+
+
+def compare_scene(
+    scene: Scene,
+    ps: list[float] | tuple[float, ...],
+    video: Path,
+    base_params: Params | None = None,
+    width: int = 960,
+    duration: float | None = None,
+    progress: bool = True,
+) -> CompareResult:
+    """Simulate ``scene`` once per p, in lockstep, and write one MP4 with the runs stacked.
+
+    Each panel is a full render of one run (same renderer, same options) under a label strip
+    ``p = …``; the panels are stacked top to bottom in the order of ``ps``.
+    """
+    from rink_sim.render import Renderer, RenderOptions
+    from rink_sim.video import Mp4Writer, stack_vertical
+
+    if not ps:
+        raise ConfigError("compare needs at least one --p value")
+    base = base_params if base_params is not None else Params()
+    opts = RenderOptions(width=width)
+    sims = [
+        Simulation(scene, dataclasses.replace(base, p=float(p)), duration=duration, keep_phi=True)
+        for p in ps
+    ]
+    geometry = scene.rink.density_geometry()
+    renderers = [
+        Renderer(
+            scene.rink,
+            opts,
+            scene_name=scene.name,
+            p=s.params.p,
+            geometry=geometry,
+            grid=s.params.grid,
+            cbf_d=s.params.d,
+        )
+        for s in sims
+    ]
+    labels = [_p_label(float(p)) for p in ps]
+    keep = max(1, int(round(opts.trail_seconds * scene.fps)))
+    histories: list[list[TraceFrame]] = [[] for _ in sims]
+    n = sims[0].n_frames
+    start = time.perf_counter()
+    with contextlib.ExitStack() as stack:
+        writer = None
+        bar = stack.enter_context(Progress(n, f"compare {scene.name}", enabled=progress))
+        for frames in zip(*sims, strict=True):
+            panels = []
+            for r, fr, hist in zip(renderers, frames, histories, strict=True):
+                panels.append(r.render(fr, hist))
+                hist.append(fr)
+                if len(hist) > keep:
+                    del hist[0]
+            image = stack_vertical(panels, labels)
+            if writer is None:
+                size = (image.shape[1], image.shape[0])
+                writer = stack.enter_context(Mp4Writer(video, scene.fps, size))
+            writer.append(image)
+            bar.update()
+    return CompareResult(
+        scene.name, tuple(float(p) for p in ps), n, time.perf_counter() - start, video
+    )
+
+
+def _p_label(p: float) -> str:
+    return f"p = {p:g}   (house-area gain; small = man-to-man, large = zone)"

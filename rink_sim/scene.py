@@ -380,12 +380,6 @@ def _dumps(v: Any, level: int) -> str:
     return "[\n" + ",\n".join(f"{inner}{_dumps(x, level + 1)}" for x in v) + f"\n{pad}]"
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def save_scene(scene: Scene, path: str | os.PathLike[str]) -> Path:
     """Write ``scene`` to ``path`` atomically (temporary file in the same folder, then rename).
 
@@ -394,5 +388,4 @@ def save_scene(scene: Scene, path: str | os.PathLike[str]) -> Path:
     text = dumps_scene(scene)
     with atomic_open(path, "w", what="scene", encoding="utf-8", newline="\n") as fh:
         fh.write(text)
-        os.chmod(fh.name, 0o666 & ~_umask())  # temporary files are created 0600
     return Path(path)

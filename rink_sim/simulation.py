@@ -81,7 +81,9 @@ class Simulation:
         if duration is not None and not duration > 0:
             raise ConfigError(f"--duration must be > 0 seconds, got {duration}")
         n_total = scene.n_frames
-        self.n_frames = n_total if duration is None else min(n_total, int(round(duration * scene.fps)) + 1)
+        self.n_frames = (
+            n_total if duration is None else min(n_total, int(round(duration * scene.fps)) + 1)
+        )
         self.keep_phi = keep_phi
         rink = scene.rink
         self.controller = Controller(self.params, rink.outline, rink.density_geometry())

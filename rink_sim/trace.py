@@ -9,17 +9,19 @@ CSV, one row per player per control frame, with exactly the columns of :data:`CO
 ``player_id``
     the scene's attacker id, or ``D1`` … ``Dn`` for the simulated defenders.
 ``x, y, vx, vy``
-    the body's physical state at the control instant [m, m/s], rink coordinates (attacked goal left).
+    the body's physical state at the control instant [m, m/s], rink coordinates (attacked goal
+    left).
 ``has_puck``
     ``1`` for the attacker holding the puck in this frame, else ``0`` (defenders: always ``0``).
 ``cmd_vx, cmd_vy, nom_vx, nom_vy, cent_x, cent_y, passcut_target, cbf_h``
     defenders only — the final command u, the nominal coverage command u_nom, the Voronoi cell's
-    weighted centroid, the attacker id whose passing lane the defender is cutting and the ellipsoidal
-    CBF value h, all computed from exactly the state in the same row. Empty for attackers, and
-    ``passcut_target``/``cbf_h`` are empty when the defender has no pass-cut.
+    weighted centroid, the attacker id whose passing lane the defender is cutting and the
+    ellipsoidal CBF value h, all computed from exactly the state in the same row. Empty for
+    attackers, and ``passcut_target``/``cbf_h`` are empty when the defender has no pass-cut.
 
 Attackers absent from the frame (out of the camera's view in real data) have no row in that frame.
-Floats are written with ``repr`` (shortest round-trip form), so equal runs give byte-identical files.
+Floats are written with ``repr`` (shortest round-trip form), so equal runs give byte-identical
+files.
 
 Beside the CSV, ``<stem>.meta.json`` records the scene, every parameter, the rink geometry, the
 frame rate, the physics timestep and substeps, run counters and package versions.
@@ -27,6 +29,7 @@ frame rate, the physics timestep and substeps, run counters and package versions
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -38,8 +41,8 @@ from typing import IO, Any
 
 import numpy as np
 
-from rink_sim.atomic import atomic_open
-from rink_sim.errors import DataError
+from rink_sim.atomic import atomic_open, atomic_path, describe_os_error
+from rink_sim.errors import DataError, OutputError
 from rink_sim.frames import TraceFrame
 
 COLUMNS: tuple[str, ...] = (
@@ -88,29 +91,51 @@ def frame_rows(fr: TraceFrame) -> Iterator[list[str]]:
 
 
 class TraceWriter:
-    """Streams frames into a CSV trace; the file appears (atomically) only on :meth:`close`."""
+    """Streams frames into a CSV trace; the file appears (atomically) only on :meth:`close`.
+
+    Any OSError while writing (a full disk, a vanished folder) becomes an :class:`OutputError`, and
+    the temporary file is removed: a failed or interrupted run leaves no trace file behind.
+    """
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
-        self._cm = atomic_open(self.path, "w", what="trace", newline="", encoding="utf-8")
-        self._fh: IO[str] = self._cm.__enter__()
+        self._cm = atomic_path(self.path, what="trace")
+        tmp = self._cm.__enter__()
+        try:
+            self._fh: IO[str] = open(tmp, "w", newline="", encoding="utf-8")  # noqa: SIM115
+        except OSError as e:
+            self._cm.__exit__(type(e), e, e.__traceback__)
+            raise  # unreachable: atomic_path turns the OSError into an OutputError
         self._csv = csv.writer(self._fh, lineterminator="\n")
-        self._csv.writerow(COLUMNS)
         self.n_frames = 0
+        self._guard(lambda: self._csv.writerow(COLUMNS))
+
+    def _guard(self, fn: Any) -> None:
+        try:
+            fn()
+        except OSError as e:
+            raise OutputError(describe_os_error(self.path, e)) from e
 
     def write(self, fr: TraceFrame) -> None:
-        self._csv.writerows(frame_rows(fr))
+        self._guard(lambda: self._csv.writerows(frame_rows(fr)))
         self.n_frames += 1
 
     def close(self) -> None:
+        try:
+            self._guard(self._fh.close)
+        except OutputError as e:
+            self.abort(e)
+            raise
         self._cm.__exit__(None, None, None)
 
     def abort(self, exc: BaseException) -> None:
         """Drop the temporary file (used when the run fails or is interrupted)."""
-        try:
+        with contextlib.suppress(OSError):
+            self._fh.close()
+        # atomic_path removes the temporary file, then re-raises (or wraps) ``exc``: the caller is
+        # already propagating ``exc``, so whatever it raises here is dropped.
+        with contextlib.suppress(BaseException):
             self._cm.__exit__(type(exc), exc, exc.__traceback__)
-        except BaseException:  # noqa: B036 - the original exception is what the caller re-raises
-            pass
 
     def __enter__(self) -> TraceWriter:
         return self
@@ -175,7 +200,9 @@ def read_trace(path: str | os.PathLike[str]) -> Trace:
         try:
             header = next(reader)
         except StopIteration:
-            raise DataError(f"trace {str(p)!r} is empty; expected the header {','.join(COLUMNS)}") from None
+            raise DataError(
+                f"trace {str(p)!r} is empty; expected the header {','.join(COLUMNS)}"
+            ) from None
         if tuple(header) != COLUMNS:
             raise DataError(
                 f"trace {str(p)!r}: header {','.join(header)!r} is not a rink_sim trace; "
