@@ -143,6 +143,7 @@ class Renderer:
                                           1.0 * u),
             "att": st.disc_sprite(r, st.ATTACKER, (255, 255, 255), 2.0 * u, st.BOARDS, 1.0 * u),
             "ghost": st.disc_sprite(r * 0.95, None, st.GHOST, 2.2 * u, dashed=True),
+            "halo": st.disc_sprite(r + 4.5 * u, None, st.LANE, 3.0 * u),
             "puck": st.disc_sprite(4.0 * u, st.PUCK, (255, 255, 255), 1.2 * u),
         }
         self._radius = r
@@ -151,11 +152,17 @@ class Renderer:
         self._lut = np.array(st.phi_colormap(), dtype=np.uint8).ravel().tolist()
         self._alpha_lut = st.phi_alpha().tolist()
         self._backgrounds: dict[bool, Image.Image] = {}
-        x_lo, x_hi, y_lo, y_hi = phi_layout.extent
-        lo_px = self.transform.to_px(np.array([x_lo, y_lo]))
-        hi_px = self.transform.to_px(np.array([x_hi, y_hi]))
-        self._heat_box = (int(round(lo_px[0])), int(round(hi_px[1])), int(round(hi_px[0])),
-                          int(round(lo_px[1])))
+        # pixel edges of the grid's columns (left to right) and of its rows top to bottom, i.e.
+        # of the rows of phi[::-1]
+        x_lo, _, _, y_hi = phi_layout.extent
+        h = phi_layout.h
+        self._col_px = np.round(self.transform.to_px(np.column_stack(
+            [x_lo + h * np.arange(phi_layout.nx + 1), np.zeros(phi_layout.nx + 1)]))[:, 0])
+        self._row_px = np.round(self.transform.to_px(np.column_stack(
+            [np.zeros(phi_layout.ny + 1), y_hi - h * np.arange(phi_layout.ny + 1)]))[:, 1])
+        self._col_px, self._row_px = self._col_px.astype(int), self._row_px.astype(int)
+        self._heat_box = (int(self._col_px[0]), int(self._row_px[0]), int(self._col_px[-1]),
+                          int(self._row_px[-1]))
         keep = self._static.ice_mask
         if opts.markings:
             keep = ImageChops.multiply(keep, ImageChops.invert(self._static.marks_alpha))
@@ -212,12 +219,21 @@ class Renderer:
             peak = float(phi.max())
         if not peak > 0:
             return
-        box = self._heat_box
         idx = (np.clip(phi[::-1], 0.0, peak) * (255.0 / peak)).astype(np.uint8)
-        big = Image.fromarray(idx, "L").resize((box[2] - box[0], box[3] - box[1]),
-                                                Image.Resampling.BILINEAR)
+        # only the cells that show, plus one zero cell around them for the bilinear fade
+        rows, cols = np.flatnonzero(idx.any(axis=1)), np.flatnonzero(idx.any(axis=0))
+        r0, r1 = max(0, rows[0] - 1), min(idx.shape[0], rows[-1] + 2)
+        c0, c1 = max(0, cols[0] - 1), min(idx.shape[1], cols[-1] + 2)
+        box = (int(self._col_px[c0]), int(self._row_px[r0]), int(self._col_px[c1]),
+               int(self._row_px[r1]))
+        if box[2] <= box[0] or box[3] <= box[1]:
+            return
+        big = Image.fromarray(np.ascontiguousarray(idx[r0:r1, c0:c1]), "L").resize(
+            (box[2] - box[0], box[3] - box[1]), Image.Resampling.BILINEAR)
         # opacity by density, zero off the ice and under the markings (which stay on top)
-        alpha = ImageChops.multiply(big.point(self._alpha_lut), self._heat_keep)
+        ox, oy = self._heat_box[:2]
+        keep = self._heat_keep.crop((box[0] - ox, box[1] - oy, box[2] - ox, box[3] - oy))
+        alpha = ImageChops.multiply(big.point(self._alpha_lut), keep)
         big.putpalette(self._lut)
         img.paste(big.convert("RGB"), box, alpha)
 
@@ -272,6 +288,8 @@ class Renderer:
                 self._player(canvas, tf, q, key, fr.attacker_ids[i])
         for i, q in enumerate(def_pos):
             if np.all(np.isfinite(q)):
+                if opts.passcut and holder is not None and fr.passcut_target[i] is not None:
+                    self._sprites["halo"].paste(canvas, tuple(tf.to_px(q)))  # cutting a lane
                 self._player(canvas, tf, q, "def", fr.defender_ids[i])
 
     def _player(self, canvas: Image.Image, tf: PixelTransform, q: np.ndarray, key: str,
@@ -340,8 +358,11 @@ class Renderer:
             lo, hi = (k * (n - 1)) // chunks, ((k + 1) * (n - 1)) // chunks + 1
             seg = px[lo:hi][ok[lo:hi]]
             if len(seg) >= 2:
-                alpha = int(30 + 120 * (k + 1) / chunks)
-                d.line(seg.ravel().tolist(), fill=(*colour, alpha), width=width)
+                # opaque, pre-mixed with the ice: translucent segments would double up at joints
+                a = 0.25 + 0.5 * (k + 1) / chunks
+                tint = tuple(int(round(a * c + (1 - a) * i)) for c, i in
+                             zip(colour, st.ICE, strict=True))
+                d.line(seg.ravel().tolist(), fill=tint, width=width)
 
     def _draw_passcut(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, fr: TraceFrame,
                       def_pos: np.ndarray, att_pos: np.ndarray, att_ok: np.ndarray,

@@ -90,7 +90,9 @@ class Mp4Writer:
             self._writer = iio.get_writer(
                 self._tmp, format="FFMPEG", mode="I", fps=self.fps, codec="libx264",
                 pixelformat="yuv420p", quality=None, macro_block_size=MACRO_BLOCK,
-                ffmpeg_params=["-preset", self.preset, "-crf", str(self.crf)],
+                # +faststart: the index goes first, so a browser starts playing before the end
+                ffmpeg_params=["-preset", self.preset, "-crf", str(self.crf),
+                               "-movflags", "+faststart"],
                 ffmpeg_log_level="error",
             )
             self._thread = threading.Thread(target=self._feed, name="mp4-feeder", daemon=True)
