@@ -26,13 +26,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from PIL import Image, ImageChops, ImageDraw
 
+from rink_sim import render_marks as marks
 from rink_sim import render_style as st
 from rink_sim.errors import ConfigError
 from rink_sim.render_geometry import (
     Layout,
     PixelTransform,
-    arrow_polygon,
-    ellipse_polygon,
     make_layout,
     voronoi_cells,
     voronoi_edges,
@@ -258,10 +257,15 @@ class Renderer:
                        width=max(1, round(1.6 * u)))
 
         if opts.passcut and holder is not None:
-            self._draw_passcut(d, tf, u, fr, def_pos, att_pos, att_ok, holder)
+            semi_minor = max(self.cbf_d, opts.lane_min_width) / 2.0
+            marks.draw_passcut(d, tf, u, fr, def_pos, att_pos, att_ok, holder, semi_minor)
 
         if opts.trail_seconds > 0 and history:
-            self._draw_trails(d, tf, u, fr, history)
+            width = max(1, round(3.0 * u))
+            for track, colour in marks.tracks(fr, history, opts.trail_seconds):
+                px = tf.to_px(track)
+                for i in range(track.shape[1]):
+                    marks.draw_trail(d, px[:, i], colour, width)
 
         if opts.ghosts and fr.real_def_pos is not None:
             ghosts = np.asarray(fr.real_def_pos, dtype=float).reshape(-1, 2)
@@ -276,7 +280,8 @@ class Renderer:
                     if np.all(np.isfinite(q)) and np.all(np.isfinite(v)):
                         col = st.DEFENDER if team == "def" else \
                             st.PUCK_HOLDER if i == holder else st.ATTACKER
-                        self._arrow(d, tf, u, q, v, col)
+                        a, b = tf.to_px(np.array([q, q + v * opts.arrow_seconds]))
+                        marks.draw_arrow(d, a, b, self._radius, u, col)
 
         # the puck under the players: hidden while carried (the holder is orange), seen in flight
         if fr.puck is not None and np.all(np.isfinite(fr.puck)):
@@ -305,105 +310,3 @@ class Renderer:
                                         self._id_size)
             self._labelled[(key, label)] = sprite
         sprite.paste(canvas, (c[0], c[1]))
-
-    def _arrow(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, q: np.ndarray,
-               v: np.ndarray, colour: st.RGB) -> None:
-        speed = float(np.hypot(v[0], v[1]))
-        length_px = speed * self.options.arrow_seconds * tf.scale
-        if length_px < self._radius * 1.3:
-            return
-        a, b = tf.to_px(np.array([q, q + v * self.options.arrow_seconds]))
-        direction = (b - a) / np.hypot(*(b - a))
-        start = a + direction * self._radius * 0.9
-        head = arrow_polygon(start, b, 9.0 * u, 8.0 * u)
-        if head is None:
-            return
-        shaft_end = b - direction * 6.0 * u
-        d.line([tuple(start), tuple(shaft_end)], fill=(*colour, 220), width=max(1, round(2.4 * u)))
-        d.polygon([tuple(p) for p in head], fill=(*colour, 235))
-
-    def _draw_trails(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, fr: TraceFrame,
-                     history: Sequence[TraceFrame]) -> None:
-        t_min = fr.t - self.options.trail_seconds
-        recent = [h for h in history if t_min <= h.t < fr.t]
-        if not recent:
-            return
-        for attr, ids_attr, colour in (("def_pos", "defender_ids", st.DEFENDER),
-                                       ("att_pos", "attacker_ids", st.ATTACKER)):
-            ids = getattr(fr, ids_attr)
-            if all(getattr(h, ids_attr) == ids for h in recent):  # the usual case: stack at once
-                track = np.stack([np.asarray(getattr(h, attr), dtype=float) for h in recent]
-                                 + [np.asarray(getattr(fr, attr), dtype=float)])
-            else:  # players came or went: match by id, NaN where a player is missing
-                track = np.full((len(recent) + 1, len(ids), 2), np.nan)
-                track[-1] = getattr(fr, attr)
-                for k, h in enumerate(recent):
-                    h_ids = getattr(h, ids_attr)
-                    for i, pid in enumerate(ids):
-                        if pid in h_ids:
-                            track[k, i] = getattr(h, attr)[h_ids.index(pid)]
-            px = tf.to_px(track)
-            for i in range(len(ids)):
-                self._trail(d, u, px[:, i], colour)
-
-    def _trail(self, d: ImageDraw.ImageDraw, u: float, px: np.ndarray, colour: st.RGB) -> None:
-        """One player's trail (pixel points, oldest first), older parts fainter."""
-        ok = np.all(np.isfinite(px), axis=1)
-        if ok.sum() < 2:
-            return
-        n = len(px)
-        chunks = 3
-        width = max(1, round(3.0 * u))
-        for k in range(chunks):  # older chunks fainter
-            lo, hi = (k * (n - 1)) // chunks, ((k + 1) * (n - 1)) // chunks + 1
-            seg = px[lo:hi][ok[lo:hi]]
-            if len(seg) >= 2:
-                # opaque, pre-mixed with the ice: translucent segments would double up at joints
-                a = 0.25 + 0.5 * (k + 1) / chunks
-                tint = tuple(int(round(a * c + (1 - a) * i)) for c, i in
-                             zip(colour, st.ICE, strict=True))
-                d.line(seg.ravel().tolist(), fill=tint, width=width)
-
-    def _draw_passcut(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, fr: TraceFrame,
-                      def_pos: np.ndarray, att_pos: np.ndarray, att_ok: np.ndarray,
-                      holder: int) -> None:
-        """Lane puck holder -> receiver, its CBF ellipse (eqs. 31-36) and a link to its defender."""
-        semi_minor = max(self.cbf_d, self.options.lane_min_width) / 2.0
-        x2 = att_pos[holder]
-        for i, target in enumerate(fr.passcut_target):
-            if target is None or target not in fr.attacker_ids:
-                continue
-            j = fr.attacker_ids.index(target)
-            if not att_ok[j] or not np.all(np.isfinite(def_pos[i])):
-                continue
-            x1 = att_pos[j]
-            poly = [tuple(p) for p in tf.to_px(ellipse_polygon(x1, x2, semi_minor))]
-            # fill, then the outline as a polyline: ImageDraw.polygon with a wide outline would
-            # allocate a frame-size mask per call
-            d.polygon(poly, fill=(*st.LANE, 60))
-            d.line([*poly, poly[0]], fill=(*st.LANE, 200), width=max(1, round(1.5 * u)))
-            a, b = tf.to_px(np.array([x2, x1]))
-            d.line([tuple(a), tuple(b)], fill=(*st.LANE, 230), width=max(1, round(2.0 * u)))
-            # dashed link from the defender to the nearest point of the lane
-            seg = x1 - x2
-            ll = float(seg @ seg)
-            s = 0.5 if ll < 1e-12 else float(np.clip((def_pos[i] - x2) @ seg / ll, 0.0, 1.0))
-            near = tf.to_px(x2 + s * seg)
-            _dashed(d, tf.to_px(def_pos[i]), near, (*st.LANE, 220), max(1, round(1.6 * u)),
-                    7.0 * u)
-
-
-def _dashed(d: ImageDraw.ImageDraw, a: np.ndarray, b: np.ndarray, fill: tuple[int, ...],
-            width: int, dash: float) -> None:
-    """A dashed line from ``a`` to ``b`` (pixel coordinates), dashes and gaps ``dash`` long."""
-    v = b - a
-    length = float(np.hypot(v[0], v[1]))
-    if length < 1e-9:
-        return
-    n = max(1, int(length // (2 * dash)))
-    step = v / length
-    for k in range(n + 1):
-        s0, s1 = 2 * k * dash, min(length, (2 * k + 1) * dash)
-        if s0 >= length:
-            break
-        d.line([tuple(a + step * s0), tuple(a + step * s1)], fill=fill, width=width)

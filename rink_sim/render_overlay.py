@@ -93,10 +93,13 @@ def _legend(img: Image.Image, layout: Layout, options: RenderOptions, with_ghost
     text("Puck holder")
     disc(st.ATTACKER)
     text("Attacker")
-    if options.passcut:
-        d.rounded_rectangle([x, cy - 4 * u, x + 26 * u, cy + 4 * u], radius=4 * u,
+    if options.passcut:  # a ringed defender on its lane
+        d.rounded_rectangle([x, cy - 4 * u, x + 30 * u, cy + 4 * u], radius=4 * u,
                             fill=(*st.LANE, 110), outline=(*st.LANE, 255), width=max(1, round(u)))
-        x += 33 * u
+        st.disc_sprite(r + 2.5 * u, None, st.LANE, 2.0 * u).paste(img, (x + 15 * u, cy))
+        st.disc_sprite(r - 1.0 * u, st.DEFENDER, (255, 255, 255), 1.2 * u).paste(
+            img, (x + 15 * u, cy))
+        x += 37 * u
         text("Pass-cut lane (CBF)")
     if options.house:
         d.rectangle([x, cy - 7 * u, x + 18 * u, cy + 7 * u], fill=(*st.HOUSE, 90),

@@ -196,7 +196,6 @@ def write_png(path: str | os.PathLike[str], image: np.ndarray) -> Path:
                           "allowed (H, W, 3) uint8")
     with atomic_path(path, "snapshot") as tmp:
         Image.fromarray(arr, "RGB").save(tmp, format="PNG", optimize=True)
-        _publishable(tmp)
     return Path(path)
 
 
