@@ -318,3 +318,33 @@ def test_ellipse_is_the_cbf_zero_level_set(x1, x2):
     v = -rel[:, 0] * sin + rel[:, 1] * cos
     np.testing.assert_allclose((u / (length / 2)) ** 2 + (v / (d / 2)) ** 2, 1.0, atol=1e-9)
     assert math.isclose(np.abs(u).max(), length / 2, rel_tol=1e-3)
+
+
+def test_velocity_arrow_points_where_the_player_goes(paper):
+    r = Renderer(paper, replace(PLAIN, arrows=True, arrow_seconds=1.0))
+    q, v = np.array([20.0, 15.0]), np.array([0.0, -2.5])  # 2.5 m/s towards the bottom boards
+    img = r.render(make_frame([q], def_vel=[v]))
+
+    def blueish(p):
+        px = r.transform.to_px(p).astype(int)
+        pix = img[px[1], px[0]].astype(int)
+        return pix[2] - pix[0] > 60
+
+    assert blueish(q + 0.8 * v)  # on the shaft, 2 m below
+    assert not blueish(q - 0.8 * v)  # nothing behind
+    assert not blueish(q + 0.8 * np.array([2.5, 0.0]))  # nor to the side
+
+
+def test_tracks_match_players_by_id_and_leave_gaps_for_absent_ones():
+    from rink_sim.render_marks import tracks
+
+    f0 = make_frame([(1.0, 1.0)], [(5.0, 5.0)], t=0.0)
+    f1 = make_frame([(2.0, 2.0)], [(6.0, 6.0), (9.0, 9.0)], t=0.1)  # A2 appears
+    f2 = make_frame([(3.0, 3.0)], [(7.0, 7.0), (10.0, 10.0)], t=0.2)
+    (d, _), (a, _) = tracks(f2, [f0, f1], seconds=1.0)
+    np.testing.assert_array_equal(d[:, 0], [(1, 1), (2, 2), (3, 3)])
+    np.testing.assert_array_equal(a[:, 0], [(5, 5), (6, 6), (7, 7)])
+    assert np.all(np.isnan(a[0, 1])) and tuple(a[1, 1]) == (9.0, 9.0)
+    (d, _), _ = tracks(f2, [f0, f1], seconds=0.15)  # only the last 0.15 s
+    assert len(d) == 2
+    assert tracks(f0, [], seconds=1.0) == []
