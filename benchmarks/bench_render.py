@@ -9,6 +9,7 @@ configurations measured back to back on the same machine:
 * render + H.264 encoding into an MP4 (ffmpeg in its own process), default options (1280 px,
   heatmap on) — the real-time factor;
 * render only, heatmap on and off;
+* render + encode with the x264 preset ``veryfast`` (a third of the file size);
 * render + encode with the dynamic layer drawn at 2× and shrunk (``antialias=True``);
 * a baseline that rebuilds the static layers (rink, house, bars) for every frame, i.e. what caching
   them saves.
@@ -115,14 +116,18 @@ class Result:
 
 
 def run(name: str, frames: list[TraceFrame], renderer: Renderer, out: Path | None,
-        rebuild_static: bool = False) -> Result:
+        rebuild_static: bool = False, preset: str | None = None) -> Result:
     """Render (and encode when ``out`` is given) ``frames`` as the CLI does, with trails."""
     keep = int(round(renderer.options.trail_seconds * FPS))
     history: list[TraceFrame] = []
     children0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu0, start = time.process_time(), time.perf_counter()
     with contextlib.ExitStack() as stack:
-        writer = stack.enter_context(Mp4Writer(out, FPS, renderer.size)) if out else None
+        writer = None
+        if out is not None:  # preset None: the writer's default
+            mp4 = Mp4Writer(out, FPS, renderer.size) if preset is None else \
+                Mp4Writer(out, FPS, renderer.size, preset=preset)
+            writer = stack.enter_context(mp4)
         for fr in frames:
             if rebuild_static:  # the baseline: no cached static layers
                 renderer._static = build_static_layers(renderer.rink, renderer.layout,
@@ -174,6 +179,9 @@ def main() -> None:
         mp4 = Path(tmp) / "bench.mp4"
         rows.append(run("render + encode, heatmap on (default)", frames, default, mp4))
         size_mb = mp4.stat().st_size / 1e6
+        rows.append(run("render + encode, x264 preset veryfast", frames, default, mp4,
+                        preset="veryfast"))
+        size_small = mp4.stat().st_size / 1e6
         rows.append(run("render only, heatmap on", frames, default, None))
         rows.append(run("render only, heatmap off", frames,
                         renderer(replace(opts, heatmap=False)), None))
@@ -189,13 +197,15 @@ def main() -> None:
     for r in rows:
         print(f"{r.name:46s} {r.fps:8.1f} {r.fps / FPS:7.2f} {r.fps / ref.fps:7.2f} "
               f"{r.cpu_ms:8.2f} {r.ffmpeg_ms:11.2f} {r.idle_fps() / FPS:11.2f}")
-    print(f"MP4 size: {size_mb:.1f} MB for {args.seconds:g} s")
+    print(f"MP4 size for {args.seconds:g} s: {size_mb:.1f} MB (default preset), "
+          f"{size_small:.1f} MB (veryfast)")
     print(f"real-time factor, 1280 px, heatmap on, render + encode: {ref.fps / FPS:.2f}x measured "
           f"wall clock, {ref.idle_fps() / FPS:.2f}x from its CPU cost on 2 idle cores "
           f"(target >= 3x)")
-    print(f"caching the static layers: {rows[1].fps / rows[4].fps:.1f}x faster than rebuilding "
-          f"them; the heatmap costs {rows[1].cpu_ms - rows[2].cpu_ms:.2f} ms/frame; antialias "
-          f"2x costs {rows[3].cpu_ms - ref.cpu_ms:.2f} ms/frame")
+    render_on, render_off, aa, rebuilt = rows[2], rows[3], rows[4], rows[5]
+    print(f"caching the static layers: {render_on.fps / rebuilt.fps:.1f}x faster than rebuilding "
+          f"them; the heatmap costs {render_on.cpu_ms - render_off.cpu_ms:.2f} ms/frame; "
+          f"antialias 2x costs {aa.cpu_ms - ref.cpu_ms:.2f} ms/frame")
 
 
 if __name__ == "__main__":

@@ -45,8 +45,10 @@ class Mp4Writer:
         size: ``(width, height)`` in pixels, both positive multiples of 16.
         crf: x264 constant rate factor (0-51, lower is better); 20 keeps thin lines and small text
             clean.
-        preset: x264 speed preset; ``superfast`` keeps the encoder ahead of the renderer on a
-            2-core machine (``benchmarks/bench_render.py``).
+        preset: x264 speed preset. ``ultrafast`` (the default) keeps the encoder well ahead of the
+            renderer on a 2-core machine at about 10 MB per 30 s of 720p; ``veryfast`` gives the
+            same picture at a third of the size for ~1.7x the encoder's CPU
+            (``benchmarks/bench_render.py`` measures both).
 
     Raises:
         OutputError: the folder is missing or unwritable (on construction), or ffmpeg fails.
@@ -56,7 +58,7 @@ class Mp4Writer:
     QUEUE_FRAMES = 4
 
     def __init__(self, path: str | os.PathLike[str], fps: float, size: tuple[int, int],
-                 crf: int = 20, preset: str = "superfast") -> None:
+                 crf: int = 20, preset: str = "ultrafast") -> None:
         self.path = check_output_path(path, "video")
         where = f"video {str(self.path)!r}"
         if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
