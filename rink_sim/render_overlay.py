@@ -51,16 +51,22 @@ def draw_bars(img: Image.Image, layout: Layout, options: RenderOptions, scene_na
     x0 = x1 - w - 22 * u
     d.rounded_rectangle([x0, mid - 14 * u, x1, mid + 14 * u], radius=14 * u, fill=(55, 65, 81))
     d.text(((x0 + x1) / 2, mid), label, fill=st.BAR_TEXT, font=f, anchor="mm")
-    if options.legend:
-        _legend(img, layout, options, with_ghosts)
+    if options.legend:  # shrink the legend until it fits the width
+        for shrink in (1.0, 0.93, 0.86, 0.8, 0.74, 0.68):
+            trial = img.copy()
+            if _legend(trial, layout, options, with_ghosts, layout.unit * shrink) \
+                    <= layout.width - pad:
+                break
+        img.paste(trial)
 
 
 def _px(size: float, u: float) -> int:
     return max(6, int(round(size * u)))
 
 
-def _legend(img: Image.Image, layout: Layout, options: RenderOptions, with_ghosts: bool) -> None:
-    u = layout.unit
+def _legend(img: Image.Image, layout: Layout, options: RenderOptions, with_ghosts: bool,
+            u: float) -> float:
+    """Draw the legend bar with glyphs and text scaled by ``u``; return where it ends (px)."""
     y0 = layout.height - layout.bottom
     d = ImageDraw.Draw(img, "RGBA")
     d.rectangle([0, y0, layout.width, layout.height], fill=st.BAR)
@@ -128,6 +134,10 @@ def _legend(img: Image.Image, layout: Layout, options: RenderOptions, with_ghost
         d.text((x, cy), lab, fill=st.BAR_TEXT, font=f, anchor="lm")
         x += d.textlength(lab, font=f) + 7 * u
         img.paste(bar, (int(round(x)), int(round(cy - bar_h / 2))))
+        x += bar_w
+    else:
+        x -= gap
+    return x
 
 
 def draw_clock(img: Image.Image, layout: Layout, t: float, frame: int) -> None:
