@@ -28,6 +28,7 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_controller.py
+	$(PY) benchmarks/bench_render.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check rink_sim controllers tests benchmarks
