@@ -19,6 +19,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any, TextIO
 
@@ -85,19 +86,23 @@ def _task(job: tuple[int, int, float]) -> CaseResult:
 
 
 def _results(jobs: list[tuple[int, int, float]], n_proc: int) -> Iterator[CaseResult]:
+    """Run the jobs, in this process (``n_proc == 1``) or in ``n_proc`` spawned workers.
+
+    A worker that dies (it never should) raises ``BrokenProcessPool`` here instead of hanging.
+    """
     if n_proc == 1:
         yield from map(_task, jobs)
         return
     ctx = multiprocessing.get_context("spawn")
-    pool = ctx.Pool(n_proc)
-    try:
-        yield from pool.imap_unordered(_task, jobs, chunksize=1)
-        pool.close()
-    except BaseException:
-        pool.terminate()
-        raise
-    finally:
-        pool.join()
+    with ProcessPoolExecutor(n_proc, mp_context=ctx) as pool:
+        futures = [pool.submit(_task, job) for job in jobs]
+        try:
+            for fut in as_completed(futures):
+                yield fut.result()
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
 
 
 def run_stress(config: StressConfig, progress: Callable[[int, int], None] | None = None
@@ -123,8 +128,13 @@ def run_stress(config: StressConfig, progress: Callable[[int, int], None] | None
 
 
 # ---------------------------------------------------------------------- the summary
-HEADER = ("scenario", "seeds", "frames", "physics steps", "max pen [m]", "max speed [m/s]",
-          "max |u| [m/s]", "QP failures", "clamp overrides", "projections", "violations")
+HEADER = ("scenario", "seeds", "frames", "physics steps", "max pen [m]", "trapped [s]",
+          "max step [m]", "max speed [m/s]", "max ‖u‖ [m/s]", "QP failures", "clamp overrides",
+          "projections", "violations")
+"""Columns of the summary: max pen, the deepest overlap of a defender with another body; trapped,
+defender-seconds of deep overlap while boxed in (not a violation); max step, the largest distance
+a defender moved in one physics step; projections, how often the world's squeeze safety net put a
+defender back on the ice."""
 
 
 def summary_rows(report: StressReport) -> list[tuple[str, ...]]:
@@ -135,6 +145,7 @@ def summary_rows(report: StressReport) -> list[tuple[str, ...]]:
         n_viol = sum(len(r.violations) for r in rs) + sum(det_seeds.count(r.seed) for r in rs)
         return (name, str(len(rs)), str(sum(r.frames for r in rs)), str(sum(r.steps for r in rs)),
                 f"{max(r.max_penetration for r in rs):.3f}",
+                f"{sum(r.trapped_seconds for r in rs):.2f}", f"{max(r.max_jump for r in rs):.4f}",
                 f"{max(r.max_speed for r in rs):.9f}", f"{max(r.max_u for r in rs):.9f}",
                 str(sum(r.qp_failures for r in rs)), str(sum(r.clamp_overrides for r in rs)),
                 str(sum(r.projections for r in rs)), str(n_viol))

@@ -10,8 +10,12 @@ produces bit-identical states and commands to ``Simulation`` on generated scenes
 Invariants (:class:`Check`), with the tolerances of :class:`Limits`:
 
 * after every physics step: every body's centre on the ice (:meth:`Rink.contains`); no NaN or inf
-  in any position or velocity; every defender's speed ``<= vmax + tol``; no defender overlapping
-  another defender or an attacker by more than ``deep`` metres for longer than ``sustain`` seconds
+  in any position or velocity; every defender's speed ``<= vmax + tol``; no defender moving more
+  than one radius in one physics step (``jump``: tunnelling risk); no defender overlapping another
+  defender or an attacker by more than ``deep`` metres for longer than ``sustain`` seconds while
+  it could have left — time during which it is trapped (boxed in by players and statics with no
+  free direction, :mod:`rink_sim.stress_geometry`) is measured and reported, not failed, since no
+  physics can separate a trapped defender from a recorded attacker that keeps walking into it
   (attacker-attacker overlaps are recorded data, not physics, and are not checked);
 * every control frame: every array of the :class:`Command` finite (``h`` where a pass-cut is set),
   ``|u| <= vmax + tol``; a controller or world exception is a violation (QP failures must come back
@@ -24,14 +28,15 @@ from __future__ import annotations
 
 import hashlib
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
 
 import numpy as np
-from controllers.command import Command, State
 
-from rink_sim.rink import Rink
+from controllers.command import Command, State
 from rink_sim.simulation import Simulation
+from rink_sim.stress_geometry import Ice, Obstacles
 from rink_sim.stress_scenes import StressCase
 from rink_sim.world import World, WorldParams
 
@@ -43,6 +48,7 @@ class Check(StrEnum):
     OVERLAP = "overlap"
     NON_FINITE = "non_finite"
     DEFENDER_SPEED = "defender_speed"
+    JUMP = "jump"
     COMMAND_SPEED = "command_speed"
     EXCEPTION = "exception"
     NONDETERMINISM = "nondeterminism"
@@ -90,6 +96,8 @@ class CaseResult:
     frames: int
     steps: int
     max_penetration: float
+    trapped_seconds: float
+    max_jump: float
     max_speed: float
     max_u: float
     qp_failures: int
@@ -100,32 +108,6 @@ class CaseResult:
     wall_seconds: float = field(compare=False)
 
 
-class _Ice:
-    """Fast first pass of :meth:`Rink.contains` for the rink's convex outline.
-
-    For a convex counter-clockwise polygon a point lies inside exactly when it is on the inner
-    side of every edge: ``min_k (n_k·p − c_k) > 0`` with ``n_k`` the inward unit normals. Points
-    that pass with a margin of more than 1e-9 m are inside; any other point is judged by
-    ``Rink.contains`` itself (the authority). A non-convex outline always goes to ``Rink.contains``.
-    """
-
-    def __init__(self, rink: Rink) -> None:
-        self.rink = rink
-        a = np.asarray(rink.outline, dtype=float)
-        e = np.roll(a, -1, axis=0) - a
-        self.normals = np.column_stack([-e[:, 1], e[:, 0]]) / np.hypot(e[:, 0], e[:, 1])[:, None]
-        self.offsets = np.einsum("kj,kj->k", self.normals, a)
-        turn = e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1)
-        self.convex = bool(np.all(turn >= 0.0))
-
-    def contains(self, pts: np.ndarray) -> np.ndarray:
-        if self.convex and len(pts):
-            sure = np.min(pts @ self.normals.T - self.offsets, axis=1) > 1e-9
-            if np.all(sure):
-                return sure
-        return self.rink.contains(pts)
-
-
 class _Observer:
     """Called by :meth:`World.step_frame` after every physics step: checks and hashes the state."""
 
@@ -133,7 +115,12 @@ class _Observer:
                  max_violations: int) -> None:
         self.case, self.world, self.limits, self.dt = case, world, limits, dt
         self.rink = case.scene.rink
-        self.ice = _Ice(self.rink)
+        self.ice = Ice(self.rink)
+        self.obstacles = Obstacles(self.rink, world.params.radius,
+                                   world.params.goal_post_radius)
+        self.trapped_time = 0.0
+        self.max_jump = 0.0
+        self.prev: np.ndarray | None = None
         self.radius = world.params.radius
         self.hash = hashlib.blake2b(digest_size=16)
         self.frame = 0
@@ -170,6 +157,14 @@ class _Observer:
         if np.any(np.isinf(ap)) or not np.array_equal(present, self.world.attackers_present):
             self.fail(Check.NON_FINITE, f"attacker positions {ap.tolist()}; allowed: finite "
                       "rows for the attackers in the space, NaN rows for the absent")
+        if self.prev is not None:
+            moved = np.hypot(*(dp - self.prev).T)
+            self.max_jump = max(self.max_jump, float(moved.max()))
+            if moved.max() > self.radius:
+                i = int(moved.argmax())
+                self.fail(Check.JUMP, f"D{i + 1} moved {moved[i]:.3f} m in one physics step; "
+                          f"allowed: at most one radius, {self.radius:g} m (tunnelling risk)")
+        self.prev = dp
         speed = np.hypot(dv[:, 0], dv[:, 1])
         self.max_speed = max(self.max_speed, float(speed.max()))
         lim = self.limits
@@ -198,15 +193,26 @@ class _Observer:
         worst = float(pen.max()) if pen.size else 0.0
         self.max_pen = max(self.max_pen, worst)
         deep = pen > self.limits.deep
-        self.deep_time = np.where(deep, self.deep_time + self.dt, 0.0)
+        if np.any(deep):
+            trapped = np.zeros(n, dtype=bool)
+            for i in np.flatnonzero(deep.any(axis=1)):
+                rest = np.delete(others, i, axis=0)
+                trapped[i] = self.obstacles.trapped(dp[i], rest)
+            self.trapped_time += self.dt * int(np.count_nonzero(deep.any(axis=1) & trapped))
+            free = deep & ~trapped[:, None]
+            # a trapped step pauses the clock, only a shallow step resets it
+            self.deep_time = np.where(free, self.deep_time + self.dt,
+                                      np.where(deep, self.deep_time, 0.0))
+        else:
+            self.deep_time[:] = 0.0
         for i, j in zip(*np.nonzero(self.deep_time > self.limits.sustain + 1e-12), strict=True):
             if (i, j) in self.reported:
                 continue
             self.reported.add((int(i), int(j)))
             other = f"D{j + 1}" if j < n else f"attacker {self.case.scene.attacker_ids[j - n]}"
             self.fail(Check.OVERLAP, f"D{i + 1} and {other} overlap {pen[i, j]:.3f} m, deeper than "
-                      f"{self.limits.deep:g} m for {self.deep_time[i, j]:.3f} s; allowed: at most "
-                      f"{self.limits.sustain:g} s")
+                      f"{self.limits.deep:g} m for {self.deep_time[i, j]:.3f} s while D{i + 1} "
+                      f"could have left; allowed: at most {self.limits.sustain:g} s")
 
     def check_command(self, cmd: Command) -> None:
         for name in ("u", "u_nom", "cent", "mass"):
@@ -226,9 +232,23 @@ class _Observer:
                       f"<= {lim.vmax:g} m/s + {lim.tol:g}")
 
 
+FrameHook = Callable[[int, np.ndarray, np.ndarray, np.ndarray, Command], None]
+"""``hook(frame, def_pos, def_vel, att_pos, command)``, called at every control frame."""
+
+
 def run_case(case: StressCase, world_params: WorldParams | None = None,
-             limits: Limits | None = None, max_violations: int = 20) -> CaseResult:
-    """Simulate ``case`` headless, checking every invariant at every physics step."""
+             limits: Limits | None = None, max_violations: int = 20,
+             on_frame: FrameHook | None = None) -> CaseResult:
+    """Simulate ``case`` headless, checking every invariant at every physics step.
+
+    Args:
+        case: the generated case (scene + controller parameters).
+        world_params: physics parameters (the documented defaults when omitted).
+        limits: tolerances (default: the case's ``vmax``, 1e-6, 0.2 m, 0.5 s).
+        max_violations: keep at most this many violations (all kinds together).
+        on_frame: called with each control frame's state and command (tests compare it with
+            :class:`Simulation`).
+    """
     start = time.perf_counter()
     scene = case.scene
     sim = Simulation(scene, case.params, world_params)
@@ -250,6 +270,8 @@ def run_case(case: StressCase, world_params: WorldParams | None = None,
                 obs.check_state(def_pos, def_vel, att_pos, att_vel)
             cmd = sim.controller.command(frame_state(sim, k, def_pos, att_pos))
             frames += 1
+            if on_frame is not None:
+                on_frame(k, def_pos, def_vel, att_pos, cmd)
             obs.check_command(cmd)
             qp_failures += int(np.count_nonzero(cmd.qp_failed))
             clamp_overrides += int(np.count_nonzero(cmd.clamp_overrode))
@@ -260,7 +282,8 @@ def run_case(case: StressCase, world_params: WorldParams | None = None,
         obs.fail(Check.EXCEPTION, f"{type(e).__name__}: {e}")
     return CaseResult(
         seed=case.seed, kind=case.kind.value, frames=frames, steps=obs.steps,
-        max_penetration=obs.max_pen, max_speed=obs.max_speed, max_u=max_u,
+        max_penetration=obs.max_pen, trapped_seconds=obs.trapped_time, max_jump=obs.max_jump,
+        max_speed=obs.max_speed, max_u=max_u,
         qp_failures=qp_failures, clamp_overrides=clamp_overrides,
         projections=world.n_projections, violations=tuple(obs.violations),
         digest=obs.hash.hexdigest(), wall_seconds=time.perf_counter() - start,
