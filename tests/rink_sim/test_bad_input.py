@@ -21,6 +21,7 @@ from typing import Any
 import pytest
 
 from rink_sim import atomic, cli
+from rink_sim.trace import read_trace
 
 Setup = Callable[[Path, pytest.MonkeyPatch], list[str]]
 
@@ -183,8 +184,9 @@ class _FullDiskFile:
 def full_disk(name: str, limit: int) -> Setup:
     """Files rink_sim writes whose name contains ``name`` fail with ENOSPC after ``limit`` bytes.
 
-    rink_sim writes through :func:`rink_sim.atomic.atomic_open`, which opens a temporary file
-    (``.<destination name>.<random>.tmp``) with ``open``; that ``open`` is replaced.
+    rink_sim writes every output to a temporary file beside the destination
+    (``.<destination name>.<random>.tmp``, :mod:`rink_sim.atomic`); the builtin ``open`` is
+    replaced for the run, wrapping only the files whose name contains ``name``.
     """
     def setup(tmp: Path, mp: pytest.MonkeyPatch) -> list[str]:
         real_open = builtins.open
@@ -194,7 +196,7 @@ def full_disk(name: str, limit: int) -> Setup:
             writing = any(c in mode for c in "wax") and name in Path(file).name
             return _FullDiskFile(fh, limit) if writing else fh
 
-        mp.setattr(atomic, "open", fake_open, raising=False)
+        mp.setattr(builtins, "open", fake_open)
         return good_run()(tmp, mp)
     return setup
 
@@ -245,23 +247,11 @@ class Row:
     subcommand: str = "run"
     xfail: str | None = None
     marks: tuple[Any, ...] = field(default=())
+    kept: tuple[str, ...] = ()
+    """Complete outputs written before the failure that may stay (they are checked complete)."""
 
 
-USAGE_BLOCK = (
-    "rink_sim.cli._Parser does not override ArgumentParser.error(): argparse prints the usage "
-    "block (several lines) before the one-line 'error: argument ...' message"
-)
-TRACE_ENOSPC = (
-    "rink_sim.trace.TraceWriter: an OSError from writing a row (full disk) escapes as a raw "
-    "OSError with a traceback: TraceWriter.write does not convert it and TraceWriter.abort "
-    "swallows the OutputError that atomic_open raises for it"
-)
-KNOWN_BUGS = {
-    **{rid: USAGE_BLOCK for rid in ("p-negative", "p-nan", "p-not-a-number", "duration-zero",
-                                    "duration-inf", "snapshot-negative", "clamp-mode-unknown",
-                                    "stress-players", "stress-seeds")},
-    "full-disk-trace": TRACE_ENOSPC,
-}
+KNOWN_BUGS: dict[str, str] = {}
 """Rows that fail because another module's handling is missing (strict xfail: remove the entry
 when the owner's fix makes the row pass)."""
 
@@ -339,6 +329,8 @@ ROWS: list[Row] = [
     Row("unwritable-output-folder", _unwritable_out, ("out", "not writable")),
     Row("full-disk-trace", full_disk("trace.csv", 4096), ("run.trace.csv", "no space left")),
     Row("full-disk-sidecar", full_disk("meta.json", 200), ("run.trace.meta.json", "no space left")),
+    Row("full-disk-metrics", full_disk("metrics.json", 100), ("metrics.json", "no space left"),
+        kept=("run.trace.csv", "run.trace.meta.json")),
     Row("ctrl-c", _ctrl_c, ("interrupted", "no partial output"), code=130),
     Row("p-negative", good_run("--p", "-1"), ("--p", "-1", "> 0")),
     Row("p-nan", good_run("--p", "nan"), ("--p", "nan", "finite")),
@@ -413,7 +405,12 @@ def test_bad_input(row: Row, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     assert len(lines) == 1, f"expected one line on stderr, got {len(lines)}:\n{err}"
     for needle in row.needles:
         assert needle in lines[0], f"{needle!r} not in {lines[0]!r}"
-    left = sorted(p.name for p in out_dir(tmp_path).iterdir())
+    left = sorted(p.name for p in out_dir(tmp_path).iterdir() if p.name not in row.kept)
     assert left == [], f"left behind in the output folder: {left}"
+    if "run.trace.csv" in row.kept:  # a kept trace is whole: every frame, every player, its sidecar
+        tr = read_trace(out_dir(tmp_path) / "run.trace.csv")
+        assert tr.meta is not None
+        assert sorted(set(tr["frame"].tolist())) == list(range(good_scene()["n_frames"]))
+        assert len(tr) == good_scene()["n_frames"] * (2 + good_scene()["n_defenders"])
     renders = tmp_path / "renders"
     assert not renders.exists() or not any(renders.iterdir())
