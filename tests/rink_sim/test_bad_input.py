@@ -12,6 +12,7 @@ import builtins
 import errno
 import json
 import os
+import re
 import stat
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -201,7 +202,8 @@ def full_disk(name: str, limit: int) -> Setup:
     return setup
 
 
-def _ctrl_c(tmp: Path, mp: pytest.MonkeyPatch) -> list[str]:
+def _interrupt_physics(mp: pytest.MonkeyPatch) -> None:
+    """Ctrl-C arrives during the third physics frame."""
     from rink_sim import world
 
     real = world.World.step_frame
@@ -214,7 +216,26 @@ def _ctrl_c(tmp: Path, mp: pytest.MonkeyPatch) -> list[str]:
         real(self, *a, **k)
 
     mp.setattr(world.World, "step_frame", step)
+
+
+def _ctrl_c(tmp: Path, mp: pytest.MonkeyPatch) -> list[str]:
+    _interrupt_physics(mp)
     return good_run()(tmp, mp)
+
+
+def _with_video(tmp: Path, mp: pytest.MonkeyPatch, mp4: Path) -> list[str]:
+    argv = good_run()(tmp, mp)
+    argv.remove("--no-video")
+    return [*argv, "--out", str(mp4)]
+
+
+def _ctrl_c_video(tmp: Path, mp: pytest.MonkeyPatch) -> list[str]:
+    _interrupt_physics(mp)
+    return _with_video(tmp, mp, out_dir(tmp) / "run.mp4")
+
+
+def _video_folder_missing(tmp: Path, mp: pytest.MonkeyPatch) -> list[str]:
+    return _with_video(tmp, mp, out_dir(tmp) / "nope" / "run.mp4")
 
 
 def _not_a_trace(tmp: Path, mp: pytest.MonkeyPatch) -> list[str]:
@@ -332,6 +353,8 @@ ROWS: list[Row] = [
     Row("full-disk-metrics", full_disk("metrics.json", 100), ("metrics.json", "no space left"),
         kept=("run.trace.csv", "run.trace.meta.json")),
     Row("ctrl-c", _ctrl_c, ("interrupted", "no partial output"), code=130),
+    Row("ctrl-c-during-mp4", _ctrl_c_video, ("interrupted", "no partial output"), code=130),
+    Row("mp4-folder-missing", _video_folder_missing, ("video folder", "nope", "does not exist")),
     Row("p-negative", good_run("--p", "-1"), ("--p", "-1", "> 0")),
     Row("p-nan", good_run("--p", "nan"), ("--p", "nan", "finite")),
     Row("p-not-a-number", good_run("--p", "ten"), ("--p", "ten", "number")),
@@ -385,6 +408,12 @@ def _param(row: Row) -> Any:
 
 def test_the_table_has_at_least_25_kinds():
     assert len({r.id for r in ROWS}) == len(ROWS) >= 25
+
+
+def test_docs_table_lists_exactly_the_tested_rows():
+    doc = (Path(__file__).parents[2] / "docs" / "bad-input.md").read_text(encoding="utf-8")
+    ids = re.findall(r"^\| *\d+ *\| *`([a-z0-9-]+)` *\|", doc, flags=re.M)
+    assert ids == [r.id for r in ROWS]
 
 
 @pytest.mark.parametrize("row", [_param(r) for r in ROWS])
