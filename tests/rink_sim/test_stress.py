@@ -200,6 +200,17 @@ def test_rerun_detects_nondeterminism(monkeypatch):
     assert summary_rows(rep)[-1][-1] == "1"
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "rink_sim.world: a defender trapped in a corner pile-up (seed 109, D2 overlapping a kinematic "
+    "attacker by 0.72 m) gets a contact impulse of ~167 m/s in one space.step; World caps the "
+    "velocity afterwards, but Chipmunk's bias (position-correction) velocity is not capped and "
+    "moves D2 0.47 m in the next 4 ms step, more than its radius and more than radius + goal-post "
+    "radius (0.45 m, a tunnelling risk). World's docstring promises at most vmax*dt per step."))
+def test_no_defender_moves_more_than_a_radius_in_one_physics_step():
+    res = run_case(generate(109))
+    assert res.max_jump <= RADIUS, [v.line() for v in res.violations]
+
+
 @pytest.mark.parametrize("preset", list(RinkPreset))
 def test_fast_on_ice_test_agrees_with_rink_contains(preset):
     rink = Rink.from_preset(preset)
