@@ -19,7 +19,7 @@ from rink_sim.scene import scene_from_dict, scene_to_dict
 from rink_sim.simulation import Simulation
 from rink_sim.stress import StressConfig, run_stress, summary_rows
 from rink_sim.stress_check import Check, Limits, run_case
-from rink_sim.stress_geometry import Ice
+from rink_sim.stress_geometry import Ice, Obstacles
 from rink_sim.stress_scenes import FAST, ScenarioKind, generate
 from rink_sim.world import World, WorldParams
 
@@ -209,6 +209,37 @@ def test_rerun_detects_nondeterminism(monkeypatch):
 def test_no_defender_moves_more_than_a_radius_in_one_physics_step():
     res = run_case(generate(109))
     assert res.max_jump <= RADIUS, [v.line() for v in res.violations]
+
+
+def _ring(centre, angles_deg, dist=2 * RADIUS - 0.1):
+    a = np.radians(angles_deg)
+    return np.asarray(centre) + dist * np.column_stack([np.cos(a), np.sin(a)])
+
+
+@pytest.mark.parametrize("angles, trapped", [
+    ([0.0], False),                    # one body: step away from it
+    ([0.0, 180.0], False),             # squeezed from both sides: slide out sideways
+    ([0.0, 120.0, 240.0], True),       # boxed in: every direction leads into someone
+    ([0.0, 90.0, 180.0], False),       # a free half-plane remains (gap of exactly 180°)
+    ([0.0, 100.0, 190.0], True),       # no free half-plane (largest gap 170°)
+])
+def test_trapped_means_no_free_half_plane_in_open_ice(angles, trapped):
+    rink = Rink.from_preset("paper")
+    obs = Obstacles(rink, RADIUS, WorldParams().goal_post_radius)
+    p = np.array([30.0, 15.0])
+    others = np.vstack([_ring(p, angles), [[np.nan, np.nan]], [[50.0, 5.0]]])  # absent, far
+    assert obs.trapped(p, others) is trapped
+
+
+def test_trapped_against_the_boards_needs_a_push_from_the_side():
+    rink = Rink.from_preset("paper")
+    obs = Obstacles(rink, RADIUS, WorldParams().goal_post_radius)
+    p = np.array([30.0, RADIUS - 0.01])  # touching the bottom boards; they push along +y
+    assert not obs.trapped(p, _ring(p, [90.0]))  # pressed straight in: can slide along
+    assert obs.trapped(p, _ring(p, [60.0, 120.0]))  # pressed from both upper sides: boxed in
+    # the same two bodies in open ice leave the way down free
+    q = np.array([30.0, 15.0])
+    assert not obs.trapped(q, _ring(q, [60.0, 120.0]))
 
 
 @pytest.mark.parametrize("preset", list(RinkPreset))
