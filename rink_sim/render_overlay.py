@@ -38,11 +38,20 @@ def draw_bars(img: Image.Image, layout: Layout, options: RenderOptions, scene_na
     d.rectangle([0, 0, layout.width, layout.top - 1], fill=st.BAR)
     mid = layout.top / 2
     pad = 18 * u
-    d.text((pad, mid), scene_name or "scene", fill=st.BAR_TEXT, font=st.font(_px(21, u), True),
-           anchor="lm")
-    name_w = d.textlength(scene_name or "scene", font=st.font(_px(21, u), True))
-    d.text((pad + name_w + 14 * u, mid), "simulated defence  ·  coverage control + ellipsoidal CBF",
-           fill=st.BAR_MUTED, font=st.font(_px(14, u)), anchor="lm")
+    # the left part of the bar ends where the clock (centred at 0.62 of the width) begins
+    room = layout.width * 0.62 - CLOCK_HALF_WIDTH * u - pad
+    name_font = st.font(_px(21, u), True)
+    name = _fit(d, scene_name or "scene", name_font, room)
+    d.text((pad, mid), name, fill=st.BAR_TEXT, font=name_font, anchor="lm")
+    name_w = d.textlength(name, font=name_font)
+    sub_font = st.font(_px(14, u))
+    for subtitle in ("simulated defence  ·  coverage control + ellipsoidal CBF",
+                     "simulated defence", ""):
+        if d.textlength(subtitle, font=sub_font) <= room - name_w - 14 * u:
+            break
+    if subtitle:
+        d.text((pad + name_w + 14 * u, mid), subtitle, fill=st.BAR_MUTED, font=sub_font,
+               anchor="lm")
     # p as a pill on the right
     label = format_p(p)
     f = st.font(_px(18, u), True)
@@ -58,6 +67,19 @@ def draw_bars(img: Image.Image, layout: Layout, options: RenderOptions, scene_na
                     <= layout.width - pad:
                 break
         img.paste(trial)
+
+
+CLOCK_HALF_WIDTH = 70.0
+"""Half the width of the clock text at unit scale [px] (``draw_clock``), kept clear of the title."""
+
+
+def _fit(d: ImageDraw.ImageDraw, text: str, font: object, room: float) -> str:
+    """``text``, shortened with an ellipsis until it fits in ``room`` pixels."""
+    if d.textlength(text, font=font) <= room:  # type: ignore[arg-type]
+        return text
+    while len(text) > 1 and d.textlength(text + "…", font=font) > room:  # type: ignore[arg-type]
+        text = text[:-1]
+    return text + "…"
 
 
 def _px(size: float, u: float) -> int:
