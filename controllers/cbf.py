@@ -146,6 +146,22 @@ def _h_and_parts(
     return h, alpha, beta, length, a2, b2, c, s, floored
 
 
+def h_values_unchecked(points: list[Vec], X1: Vec, X2: Vec, d: float) -> list[float]:
+    """Eq. 31's h at each of ``points`` for one ellipse (validated plain floats).
+
+    The same arithmetic as :func:`h`, with the ellipse's frame computed once (Alg. 2 evaluates
+    h for every free defender against one receiver).
+    """
+    xo, yo, length, c, s, _ = _frame(X1[0], X1[1], X2[0], X2[1], d)
+    a2, b2 = 0.25 * length * length, 0.25 * d * d
+    out = []
+    for px, py in points:
+        rx, ry = px - xo, py - yo
+        alpha, beta = c * rx + s * ry, -s * rx + c * ry
+        out.append(1.0 - alpha * alpha / a2 - beta * beta / b2)
+    return out
+
+
 def _grads(X: Vec, X1: Vec, X2: Vec, d: float) -> tuple[float, Vec, Vec, Vec, float]:
     """h, ∂h/∂X, ∂h/∂X1, ∂h/∂X2 and P's largest eigenvalue 1/b²."""
     h, al, be, length, a2, b2, c, s, floored = _h_and_parts(X, X1, X2, d)
@@ -295,6 +311,13 @@ def cbf_filter(
     v1, v2 = _vec("V1", V1), _vec("V2", V2)
     dd, gamma = _width(d), _positive("alpha_gain", alpha_gain)
     vm = None if vmax is None else _positive("vmax", vmax)
+    if name == "closed_form" and vm is None:  # the product's path: plain float arithmetic
+        u0, u1, hv, slack, active, failed = cbf_filter_unchecked(
+            (ux, uy), x, x1, x2, v1, v2, dd, gamma
+        )
+        out = np.array([u0, u1])
+        out.setflags(write=False)
+        return CbfResult(u=out, h=hv, constraint=slack, active=active, failed=failed)
     ax, ay, bh, usable, hv, big_b = _row(x, x1, x2, v1, v2, dd, gamma)
     viol = bh - (ax * ux + ay * uy)
     active = viol > 0.0  # without a usable row, viol is B itself
@@ -307,11 +330,6 @@ def cbf_filter(
         u.setflags(write=False)
         return CbfResult(u=u, h=hv, constraint=slack, active=active, failed=failed)
 
-    if name == "closed_form" and vm is None:  # the product's path: plain float arithmetic
-        if not usable:
-            return done(np.array([ux, uy]), big_b > 0.0)
-        step = viol if viol > 0.0 else 0.0
-        return done(np.array([ux + step * ax, uy + step * ay]), False)
     un = np.array([ux, uy])
     if not usable:  # ∂h/∂X ≈ 0: the row reads 0·u ≥ B
         return done(un if vm is None else _project_polygon(un, vm), big_b > 0.0)
@@ -325,6 +343,33 @@ def cbf_filter(
         u = _piqp(un, ah, bh, vm)
         return done(_project_polygon(un, vm), True) if u is None else done(u, False)
     return done(_exact_polygon_qp(un, ah, bh, vm), False)
+
+
+def cbf_filter_unchecked(
+    u_nom: Vec, X: Vec, X1: Vec, X2: Vec, V1: Vec, V2: Vec, d: float, gamma: float
+) -> tuple[float, float, float, float, bool, bool]:
+    """:func:`cbf_filter` with ``CLOSED_FORM`` and no ``vmax``, on validated plain floats.
+
+    Returns ``(u_x, u_y, h, constraint, active, failed)`` as in :class:`CbfResult`; the
+    controller calls it per pass-cut pair to skip the per-call checks and array round trips.
+    """
+    ux, uy = u_nom
+    ax, ay, bh, usable, hv, big_b = _row(X, X1, X2, V1, V2, d, gamma)
+    viol = bh - (ax * ux + ay * uy)
+    active = viol > 0.0  # without a usable row, viol is B itself
+    if not usable:  # ∂h/∂X ≈ 0: the row reads 0·u ≥ B; u_nom is kept
+        return ux, uy, hv, -big_b, active, big_b > 0.0
+    step = viol if viol > 0.0 else 0.0
+    u0, u1 = ux + step * ax, uy + step * ay
+    return u0, u1, hv, ax * u0 + ay * u1 - bh, active, False
+
+
+def cbf_slack_unchecked(
+    u: Vec, X: Vec, X1: Vec, X2: Vec, V1: Vec, V2: Vec, d: float, gamma: float
+) -> float:
+    """:func:`cbf_slack` on validated plain floats."""
+    ax, ay, bh, usable, _, big_b = _row(X, X1, X2, V1, V2, d, gamma)
+    return ax * u[0] + ay * u[1] - bh if usable else -big_b
 
 
 def cbf_slack(
@@ -341,8 +386,8 @@ def cbf_slack(
 
     Used to tell whether a later speed clamp (``ClampMode.PAPER``) broke the CBF condition.
     """
-    uu = _vec("u", u)
-    ax, ay, bh, usable, _, big_b = _row(
+    return cbf_slack_unchecked(
+        _vec("u", u),
         _vec("X", X),
         _vec("X1", X1),
         _vec("X2", X2),
@@ -351,4 +396,3 @@ def cbf_slack(
         _width(d),
         _positive("alpha_gain", alpha_gain),
     )
-    return ax * uu[0] + ay * uu[1] - bh if usable else -big_b

@@ -24,7 +24,7 @@ from controllers import cbf, passcut
 from controllers.coverage import cell_mass_centroid_unchecked, u_nom
 from controllers.density import DensityGrid
 from controllers.geometry import DensityGeometry
-from controllers.params import ClampMode, Params
+from controllers.params import CbfSolver, ClampMode, Params
 
 logger = logging.getLogger(__name__)
 
@@ -144,6 +144,43 @@ class Controller:
         """A copy of phi (ny, nx) of the latest :meth:`command` (grid: ``self.grid.layout``)."""
         return self._phi.copy(order="K") if self._has_phi else None
 
+    @staticmethod
+    def _pair_rows(
+        state: State, di: int, ai: int, pu: int
+    ) -> tuple[cbf.Vec, cbf.Vec, cbf.Vec, cbf.Vec, cbf.Vec]:
+        """X, X1, X2, V1, V2 of eq. 37 for defender ``di`` cutting attacker ``ai``, as floats."""
+        x, att, vel = state.defenders, state.attackers, state.attacker_vel
+        return (
+            (float(x[di, 0]), float(x[di, 1])), (float(att[ai, 0]), float(att[ai, 1])),
+            (float(att[pu, 0]), float(att[pu, 1])), (float(vel[ai, 0]), float(vel[ai, 1])),
+            (float(vel[pu, 0]), float(vel[pu, 1])),
+        )
+
+    def _filter(
+        self, pairs: list[tuple[int, int]], state: State, pu: int, un: np.ndarray, u: np.ndarray,
+        target: np.ndarray, h: np.ndarray, failed: np.ndarray, held: dict[int, bool],
+    ) -> None:
+        """The CBF filter (eq. 37) for each pass-cut pair, written into the per-defender rows."""
+        prm = self.params
+        x, att, vel = state.defenders, state.attackers, state.attacker_vel
+        if prm.solver is CbfSolver.CLOSED_FORM and prm.clamp_mode is not ClampMode.QP:
+            for di, ai in pairs:  # the product's path: plain floats, inputs validated by State
+                u0, u1, hv, slack, _, bad = cbf.cbf_filter_unchecked(
+                    (float(un[di, 0]), float(un[di, 1])), *self._pair_rows(state, di, ai, pu),
+                    prm.d, prm.alpha_gain)
+                u[di, 0], u[di, 1] = u0, u1
+                target[di], h[di], failed[di], held[di] = ai, hv, bad, slack >= -_TOL
+            return
+        vmax = prm.vmax if prm.clamp_mode is ClampMode.QP else None
+        for di, ai in pairs:
+            res = cbf.cbf_filter(un[di], x[di], att[ai], att[pu], vel[ai], vel[pu], prm.d,
+                                 prm.alpha_gain, vmax, prm.solver)
+            u[di] = res.u
+            target[di] = ai
+            h[di] = res.h
+            failed[di] = res.failed
+            held[di] = res.constraint >= -_TOL
+
     def command(self, state: State) -> Command:
         """Alg. 4 for one frame."""
         prm = self.params
@@ -159,36 +196,29 @@ class Controller:
         failed = np.zeros(n, dtype=bool)
         held: dict[int, bool] = {}
         if pu is not None and len(att) > 1:
-            pairs = passcut.pair_passcut(
-                x, att, pu, self.geometry.in_house(x), self.geometry.in_house(att), self._goal,
-                prm.d,
-            )
-            vmax = prm.vmax if prm.clamp_mode is ClampMode.QP else None
-            for di, ai in pairs:
-                res = cbf.cbf_filter(un[di], x[di], att[ai], att[pu], vel[ai], vel[pu], prm.d,
-                                     prm.alpha_gain, vmax, prm.solver)
-                u[di] = res.u
-                target[di] = ai
-                h[di] = res.h
-                failed[di] = res.failed
-                held[di] = res.constraint >= -_TOL
+            house = self.geometry.in_house(np.concatenate((x, att)))
+            pairs = passcut.pair_passcut_unchecked(x, att, pu, house[:n], house[n:], self._goal,
+                                                   prm.d)
+            if pairs:
+                self._filter(pairs, state, pu, un, u, target, h, failed, held)
         speed = np.hypot(u[:, 0], u[:, 1])
         fast = speed > prm.vmax
+        overrode = np.zeros(n, dtype=bool)
         if np.any(fast):
             u[fast] *= (prm.vmax / speed[fast])[:, None]
-        overrode = np.zeros(n, dtype=bool)
-        for di, ok in held.items():
-            if ok and fast[di]:
-                ai = int(target[di])
-                slack = cbf.cbf_slack(u[di], x[di], att[ai], att[pu], vel[ai], vel[pu], prm.d,
-                                      prm.alpha_gain)
-                if slack < -_TOL:
-                    overrode[di] = True
-                    logger.info(
-                        "speed clamp broke the CBF of defender %d (cutting attacker %d): "
-                        "|u| %.3f -> %.3f m/s, slack %.3g m/s, h %.3g",
-                        di, ai, speed[di], prm.vmax, slack, h[di],
-                    )
+            for di, ok in held.items():  # held is non-empty only with a puck holder
+                if ok and fast[di] and pu is not None:
+                    ai = int(target[di])
+                    slack = cbf.cbf_slack_unchecked(
+                        (float(u[di, 0]), float(u[di, 1])), *self._pair_rows(state, di, ai, pu),
+                        prm.d, prm.alpha_gain)
+                    if slack < -_TOL:
+                        overrode[di] = True
+                        logger.info(
+                            "speed clamp broke the CBF of defender %d (cutting attacker %d): "
+                            "|u| %.3f -> %.3f m/s, slack %.3g m/s, h %.3g",
+                            di, ai, speed[di], prm.vmax, slack, h[di],
+                        )
         return Command(
             u=_frozen(u), u_nom=_frozen(un), cent=_frozen(cent), mass=_frozen(mass),
             target=_frozen(target), h=_frozen(h), clamp_overrode=_frozen(overrode),

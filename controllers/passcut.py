@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from controllers.cbf import D_MAX, D_MIN, _h_and_parts
+from controllers.cbf import D_MAX, D_MIN, h_values_unchecked
 
 
 def _points(name: str, value: np.ndarray) -> np.ndarray:
@@ -87,22 +87,45 @@ def pair_passcut(
         return []
     _finite_rows("attackers", A_pos, [*receivers, pu])
     _finite_rows("defenders", D_pos, free)
-    # closest to the goal first; equal distances keep ascending index (stable sort)
-    dist = np.hypot(A_pos[receivers, 0] - g[0], A_pos[receivers, 1] - g[1])
-    order = [receivers[k] for k in np.argsort(dist, kind="stable")]
-    # plain floats from here: the rows are validated, and eq. 31 is evaluated |O|·|D| times
-    a_xy, d_xy = A_pos.tolist(), D_pos.tolist()
-    holder, width = (a_xy[pu][0], a_xy[pu][1]), float(d)
+    return pair_passcut_unchecked(D_pos, A_pos, pu, in_d, in_a, g, float(d))
+
+
+def pair_passcut_unchecked(
+    defenders: np.ndarray,
+    attackers: np.ndarray,
+    puck_holder: int,
+    def_in_house: np.ndarray,
+    att_in_house: np.ndarray,
+    goal: np.ndarray,
+    d: float,
+) -> list[tuple[int, int]]:
+    """:func:`pair_passcut` for validated input: float (n, 2) and (m, 2) arrays whose rows that
+    take part are finite, an int puck holder in [0, m), bool masks, a finite goal and d in range.
+
+    Eq. 31 is evaluated |O|·|D| times on plain floats, the ellipse frame once per receiver.
+    """
+    pu = puck_holder
+    receivers = [i for i in np.flatnonzero(att_in_house).tolist() if i != pu]
+    free = np.flatnonzero(def_in_house).tolist()
+    if not receivers or not free:
+        return []
+    a_xy = attackers.tolist()
+    if len(receivers) > 1:
+        # closest to the goal first; equal distances keep ascending index (stable sort)
+        rec = attackers[receivers]
+        dist = np.hypot(rec[:, 0] - goal[0], rec[:, 1] - goal[1])
+        receivers = [receivers[k] for k in np.argsort(dist, kind="stable").tolist()]
+    d_xy = defenders.tolist()
+    holder = (a_xy[pu][0], a_xy[pu][1])
     pairs: list[tuple[int, int]] = []
-    for i in order:
+    for i in receivers:
         if not free:
             break
-        receiver = (a_xy[i][0], a_xy[i][1])
-        best_j, best_h = free[0], -math.inf
-        for j in free:  # ascending: a strictly larger h is needed to replace a lower index
-            hj = _h_and_parts((d_xy[j][0], d_xy[j][1]), receiver, holder, width)[0]
+        hs = h_values_unchecked([(d_xy[j][0], d_xy[j][1]) for j in free],
+                                (a_xy[i][0], a_xy[i][1]), holder, d)
+        best_k, best_h = 0, -math.inf
+        for k, hj in enumerate(hs):  # ascending: a strictly larger h replaces a lower index
             if hj > best_h:
-                best_j, best_h = j, hj
-        pairs.append((best_j, i))
-        free.remove(best_j)
+                best_k, best_h = k, hj
+        pairs.append((free.pop(best_k), i))
     return pairs
