@@ -23,7 +23,9 @@ Physics (pymunk 7, Chipmunk2D) runs at a fixed timestep ``dt = frame_dt / subste
   is convex, so the straight path between two clamped targets stays on the ice too. An absent
   attacker (NaN target) is removed from the space at the start of the frame and re-added, at rest,
   at its target when it reappears.
-* **Non-tunnelling**: every dynamic body moves at most ``vmax·dt`` per step (velocity cap), and
+* **Non-tunnelling**: a free defender moves at most ``vmax·dt`` per step (velocity cap); in
+  contact, Chipmunk's impulses and position correction act before the cap, so every step's move
+  is also capped at ``max_step`` (0.1 m, :attr:`World.n_step_caps` counts these), and
   :class:`WorldParams` demands ``vmax·max_dt <= 0.1·(radius + min(R_b, goal_post_radius))``: a
   defender can never step past a board's or post's centre line within one step (at the defaults
   0.0125 m per step against 0.45 m). Collision slop is 5 mm (pymunk's default 0.1 is meant for
@@ -78,6 +80,14 @@ class WorldParams:
             correction) instead of passing through it.
         squeeze_tolerance: how far a defender may be pressed into the boards before the safety
             net projects it back [m].
+        max_step: the largest distance a defender may move in one physics step [m]. Chipmunk
+            integrates positions with the post-impulse velocity (and its position-correction
+            velocity) *before* the speed cap can act, so a defender squeezed deep between a
+            recorded (immovable) attacker and the boards could otherwise jump ~0.5 m in one
+            step — more than a player radius plus a goal post. Any larger move is shortened
+            along its own direction; the remaining overlap is resolved over the next steps.
+            The default, a quarter of the radius, is far below the 0.45 m that tunnelling
+            through a post would need and above the 0.05 m/step of a 12 m/s push.
     """
 
     max_dt: float = 1.0 / 240.0
@@ -97,10 +107,12 @@ class WorldParams:
     iterations: int = 20
     overlap_correction: float = 0.2
     squeeze_tolerance: float = 0.05
+    max_step: float = 0.1
 
     def __post_init__(self) -> None:
         positive = ("max_dt", "radius", "mass", "a_max", "tau", "vmax", "board_radius",
-                    "goal_post_radius", "collision_slop", "iterations", "squeeze_tolerance")
+                    "goal_post_radius", "collision_slop", "iterations", "squeeze_tolerance",
+                    "max_step")
         for name in positive:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -126,6 +138,11 @@ class WorldParams:
                 f"got {self.squeeze_tolerance}"
             )
         bound = 0.1 * (self.radius + min(self.board_radius, self.goal_post_radius))
+        if self.max_step > self.radius + min(self.board_radius, self.goal_post_radius):
+            raise ConfigError(
+                f"world parameter max_step: {self.max_step} m would let a defender pass through "
+                f"a goal post; allowed <= radius + min(board_radius, goal_post_radius)"
+            )
         if self.vmax * self.max_dt > bound:
             raise ConfigError(
                 f"world parameters: vmax·max_dt = {self.vmax * self.max_dt:.4g} m must be <= "
@@ -193,6 +210,8 @@ class World:
         """Largest force magnitude the controllers applied so far [N] (<= params.force_bound)."""
         self.n_projections = 0
         """How often the squeeze safety net had to put a defender back on the ice."""
+        self.n_step_caps = 0
+        """How often a defender's move in one physics step had to be shortened to ``max_step``."""
         self._safe_margin = p.radius - p.squeeze_tolerance
 
     # ------------------------------------------------------------------ construction
@@ -339,8 +358,9 @@ class World:
                     fx, fy, f = fx * f_max / f, fy * f_max / f, f_max
                 self.max_force_applied = max(self.max_force_applied, f)
                 body.force = (fx, fy)
+            before = [tuple(b.position) for b in self.defender_bodies]
             self.space.step(dt)
-            self._enforce_limits()
+            self._enforce_limits(before)
             if observer is not None:
                 observer(self)
         for j, body in enumerate(self.attacker_bodies):
@@ -348,9 +368,9 @@ class World:
                 body.position = (float(targets[j, 0]), float(targets[j, 1]))
                 self.space.reindex_shapes_for_body(body)
 
-    def _enforce_limits(self) -> None:
-        """Speed cap (explicit, after contact impulses) and the squeeze safety net."""
-        vmax = self.params.vmax
+    def _enforce_limits(self, before: list[tuple[float, float]]) -> None:
+        """Speed cap (explicit, after contact impulses), per-step move cap, squeeze safety net."""
+        vmax, max_step = self.params.vmax, self.params.max_step
         pos = np.empty((len(self.defender_bodies), 2))
         for i, body in enumerate(self.defender_bodies):
             vx, vy = body.velocity
@@ -359,7 +379,15 @@ class World:
             speed = math.hypot(vx, vy)
             if speed > vmax:
                 body.velocity = (vx * vmax / speed, vy * vmax / speed)
-            pos[i] = tuple(body.position)
+            x, y = body.position
+            x0, y0 = before[i]
+            step = math.hypot(x - x0, y - y0)
+            if step > max_step:
+                x, y = x0 + (x - x0) * max_step / step, y0 + (y - y0) * max_step / step
+                body.position = (x, y)
+                self.space.reindex_shapes_for_body(body)
+                self.n_step_caps += 1
+            pos[i] = (x, y)
         safe = self.rink.clamp_inside(pos, self._safe_margin)
         moved = np.flatnonzero(np.any(safe != pos, axis=1))
         for i in moved.tolist():

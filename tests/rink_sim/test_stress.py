@@ -127,8 +127,8 @@ def test_off_ice_check_fires_when_a_body_leaves(monkeypatch):
     """A world that teleports a defender over the boards after a physics step is caught."""
     real = World._enforce_limits
 
-    def leak(self):
-        real(self)
+    def leak(self, *args):
+        real(self, *args)
         self.defender_bodies[0].position = (-1.0, 15.0)
 
     monkeypatch.setattr(World, "_enforce_limits", leak)
@@ -200,13 +200,9 @@ def test_rerun_detects_nondeterminism(monkeypatch):
     assert summary_rows(rep)[-1][-1] == "1"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "rink_sim.world: a defender trapped in a corner pile-up (seed 109, D2 overlapping a kinematic "
-    "attacker by 0.72 m) gets a contact impulse of ~167 m/s in one space.step; World caps the "
-    "velocity afterwards, but Chipmunk's bias (position-correction) velocity is not capped and "
-    "moves D2 0.47 m in the next 4 ms step, more than its radius and more than radius + goal-post "
-    "radius (0.45 m, a tunnelling risk). World's docstring promises at most vmax*dt per step."))
 def test_no_defender_moves_more_than_a_radius_in_one_physics_step():
+    """Regression: seed 109 squeezed D2 out of a corner pile-up by 0.47 m in one physics step
+    (Chipmunk integrates positions before the speed cap acts); World now caps each step's move."""
     res = run_case(generate(109))
     assert res.max_jump <= RADIUS, [v.line() for v in res.violations]
 
