@@ -1,6 +1,6 @@
 """Bad input through the real CLI: one line on stderr naming the thing, exit 2, nothing left behind.
 
-One test per row of the table in docs/bad-input.md. Each row runs ``rink_sim.cli.main(argv)``
+One test per row of the table in README.md ("Bad input"). Each row runs ``rink_sim.cli.main(argv)``
 in-process and asserts the exit status, that stderr is exactly one line containing every expected
 piece (the file, the field or frame, the value, what is allowed), and that the output folder holds
 no file at all afterwards — no half-written trace, MP4, scene or temporary file.
@@ -411,7 +411,7 @@ def test_the_table_has_at_least_25_kinds():
 
 
 def test_docs_table_lists_exactly_the_tested_rows():
-    doc = (Path(__file__).parents[2] / "docs" / "bad-input.md").read_text(encoding="utf-8")
+    doc = (Path(__file__).parents[2] / "README.md").read_text(encoding="utf-8")
     ids = re.findall(r"^\| *\d+ *\| *`([a-z0-9-]+)` *\|", doc, flags=re.M)
     assert ids == [r.id for r in ROWS]
 
