@@ -1,1 +1,4 @@
-"""The paper's defensive control logic as pure numpy: density, coverage, ellipsoidal CBF, pairing."""
+"""The paper's defensive control logic as pure numpy.
+
+Density, Voronoi coverage, ellipsoidal CBF, pass-cut pairing and Alg. 4.
+"""

@@ -12,9 +12,12 @@ import logging
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from rink_sim.errors import ConfigError, RinkSimError
+
+if TYPE_CHECKING:
+    from controllers.params import Params
 
 DEFAULT_OUT = Path("renders")
 
@@ -82,10 +85,10 @@ def _add_controller_flags(sp: argparse.ArgumentParser) -> None:
     )
 
 
-def _params_from(args: argparse.Namespace):  # -> Params
+def _params_from(args: argparse.Namespace) -> Params:
     from controllers.params import CbfSolver, ClampMode, Params
 
-    kw: dict[str, object] = {}
+    kw: dict[str, Any] = {}
     if getattr(args, "p", None) is not None:
         kw["p"] = args.p
     if getattr(args, "clamp_mode", None):

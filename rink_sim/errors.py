@@ -1,8 +1,8 @@
 """The rink_sim exception family.
 
 Every error a user can cause is one of these, raised (never asserted), with a message that names the
-file, the field or frame, the value received and what is allowed. The CLI prints ``str(error)`` as one
-line and exits with status 2.
+file, the field or frame, the value received and what is allowed. The CLI prints ``str(error)``
+as one line and exits with status 2.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """One control instant of a run: what the simulation produces and every consumer reads.
 
-The simulation loop yields :class:`TraceFrame` objects; the trace writer, the renderer and the metrics
-read them. Nothing here touches pymunk: a frame is a snapshot of plain numpy arrays.
+The simulation loop yields :class:`TraceFrame` objects; the trace writer, the renderer and the
+metrics read them. Nothing here touches pymunk: a frame is a snapshot of plain numpy arrays.
 """
 
 from __future__ import annotations

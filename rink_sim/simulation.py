@@ -16,8 +16,8 @@ frames it yields. Same scene and parameters give bit-identical frames.
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -65,6 +65,11 @@ class Simulation:
         world_params: physics parameters (documented defaults when omitted).
         duration: simulate only the first ``duration`` seconds (None: the whole scene).
         keep_phi: attach the density grid to every frame (the renderer's heatmap needs it).
+        observer: called with the world after every physics step (stress checks, diagnostics);
+            may also be set as the ``observer`` attribute before iterating.
+
+    A Simulation is one run: the world is built here, with the defenders at their initial
+    positions and the attackers at their frame-0 positions, and can be iterated once.
     """
 
     def __init__(
@@ -74,6 +79,7 @@ class Simulation:
         world_params: WorldParams | None = None,
         duration: float | None = None,
         keep_phi: bool = False,
+        observer: Callable[[World], None] | None = None,
     ) -> None:
         self.scene = scene
         self.params = params if params is not None else Params()
@@ -89,6 +95,11 @@ class Simulation:
         self.controller = Controller(self.params, rink.outline, rink.density_geometry())
         self.defender_ids = defender_ids(scene.n_defenders)
         self.stats = RunStats()
+        self.observer = observer
+        self.world = World(rink, scene.n_defenders, scene.attacker_ids, self.world_params)
+        self.world.set_defender_positions(scene.initial_defenders())
+        self.world.set_attacker_positions(scene.attackers[0])
+        self._started = False
         self.attacker_vel = np.nan_to_num(scene.attacker_velocities(), nan=0.0)
         """(F, m, 2) smoothed attacker velocities the controller uses (0 where undefined)."""
 
@@ -96,32 +107,38 @@ class Simulation:
     def frame_dt(self) -> float:
         return 1.0 / self.scene.fps
 
+    def state_at(self, k: int, def_pos: np.ndarray, att_pos: np.ndarray) -> State:
+        """The controller's input at frame ``k``: the defenders, the attackers present (rows of
+        ``att_pos`` that are finite) with their smoothed velocities, the puck holder's index among
+        them (None when nobody, or an absent player, holds the puck)."""
+        present = np.flatnonzero(np.all(np.isfinite(att_pos), axis=1))
+        holder = self.scene.puck_holder[k]
+        holder_idx = None
+        if holder is not None:
+            j = self.scene.attacker_ids.index(holder)
+            if j in present:
+                holder_idx = int(np.searchsorted(present, j))
+        return State(
+            defenders=def_pos,
+            attackers=att_pos[present],
+            attacker_vel=self.attacker_vel[k, present],
+            puck_holder=holder_idx,
+        )
+
     def __iter__(self) -> Iterator[TraceFrame]:
-        scene = self.scene
-        world = World(scene.rink, scene.n_defenders, scene.attacker_ids, self.world_params)
-        world.set_defender_positions(scene.initial_defenders())
-        world.set_attacker_positions(scene.attackers[0])
+        if self._started:
+            raise RuntimeError("a Simulation runs once; build a new one to run the scene again")
+        self._started = True
+        scene, world = self.scene, self.world
         ids = scene.attacker_ids
         for k in range(self.n_frames):
             def_pos, def_vel = world.defender_state()
             att_pos, att_vel = world.attacker_state()
             if not (np.all(np.isfinite(def_pos)) and np.all(np.isfinite(def_vel))):
                 raise SimulationError(f"frame {k}: non-finite defender state {def_pos.tolist()}")
+            state = self.state_at(k, def_pos, att_pos)
             present = np.flatnonzero(np.all(np.isfinite(att_pos), axis=1))
-            holder = scene.puck_holder[k]
-            holder_idx = None
-            if holder is not None:
-                j = ids.index(holder)
-                if j in present:
-                    holder_idx = int(np.searchsorted(present, j))
-            state = State(
-                defenders=def_pos,
-                attackers=att_pos[present],
-                attacker_vel=self.attacker_vel[k, present],
-                puck_holder=holder_idx,
-            )
-            cmd = self.controller.command(state)
-            cmd = _full_targets(cmd, present)
+            cmd = _full_targets(self.controller.command(state), present)
             targets = tuple(ids[t] if t >= 0 else None for t in cmd.target)
             self._count(cmd)
             yield TraceFrame(
@@ -133,7 +150,7 @@ class Simulation:
                 attacker_ids=ids,
                 att_pos=att_pos,
                 att_vel=att_vel,
-                puck_holder=holder if holder_idx is not None else None,
+                puck_holder=scene.puck_holder[k] if state.puck_holder is not None else None,
                 command=cmd,
                 passcut_target=targets,
                 real_def_pos=None if scene.defenders_real is None else scene.defenders_real[k],
@@ -141,7 +158,7 @@ class Simulation:
                 phi=self.controller.last_phi if self.keep_phi else None,
             )
             if k + 1 < self.n_frames:
-                world.step_frame(cmd.u, scene.attackers[k + 1], self.frame_dt)
+                world.step_frame(cmd.u, scene.attackers[k + 1], self.frame_dt, self.observer)
 
     def _count(self, cmd: Command) -> None:
         s = self.stats
@@ -156,6 +173,4 @@ def _full_targets(cmd: Command, present: np.ndarray) -> Command:
     if not np.any(cmd.target >= 0):
         return cmd
     full = np.where(cmd.target >= 0, present[np.clip(cmd.target, 0, None)], -1)
-    from dataclasses import replace
-
     return replace(cmd, target=full)

@@ -1,11 +1,7 @@
 """Run one stress case headless and check the invariants at every physics step.
 
-The loop is the one of :class:`rink_sim.simulation.Simulation` — same :class:`World`, same
-:class:`~controllers.command.Controller` (taken from a ``Simulation`` built for the case), same
-state handed to it each control frame — with one difference: it passes an ``observer`` to
-:meth:`World.step_frame`, which the world calls after every physics step. ``Simulation`` does not
-expose that hook, so the loop is repeated here; ``tests/rink_sim/test_stress.py`` checks that it
-produces bit-identical states and commands to ``Simulation`` on generated scenes.
+The case runs through :class:`rink_sim.simulation.Simulation` itself — the product's loop, world
+and controller — with an ``observer`` that the world calls after every physics step.
 
 Invariants (:class:`Check`), with the tolerances of :class:`Limits`:
 
@@ -34,7 +30,7 @@ from enum import StrEnum
 
 import numpy as np
 
-from controllers.command import Command, State
+from controllers.command import Command
 from rink_sim.simulation import Simulation
 from rink_sim.stress_geometry import Ice, Obstacles
 from rink_sim.stress_scenes import StressCase
@@ -253,33 +249,28 @@ def run_case(case: StressCase, world_params: WorldParams | None = None,
     scene = case.scene
     sim = Simulation(scene, case.params, world_params)
     lim = limits if limits is not None else Limits(vmax=case.params.vmax)
-    wp = sim.world_params
-    world = World(scene.rink, scene.n_defenders, scene.attacker_ids, wp)
-    obs = _Observer(case, world, lim, wp.physics_dt(scene.fps), max_violations)
-    qp_failures = clamp_overrides = 0
+    world = sim.world
+    obs = _Observer(case, world, lim, sim.world_params.physics_dt(scene.fps), max_violations)
+    sim.observer = obs
     max_u = 0.0
     frames = 0
     try:
-        world.set_defender_positions(scene.initial_defenders())
-        world.set_attacker_positions(scene.attackers[0])
-        for k in range(sim.n_frames):
-            obs.frame, obs.step = k, 0
-            def_pos, def_vel = world.defender_state()
-            att_pos, att_vel = world.attacker_state()
+        for fr in sim:
+            k = fr.frame
+            obs.frame, obs.step = k, 0  # the physics steps after this frame count as frame k's
             if k == 0:
-                obs.check_state(def_pos, def_vel, att_pos, att_vel)
-            cmd = sim.controller.command(frame_state(sim, k, def_pos, att_pos))
+                obs.check_state(fr.def_pos, fr.def_vel, fr.att_pos, fr.att_vel)
+            cmd = fr.command
             frames += 1
             if on_frame is not None:
-                on_frame(k, def_pos, def_vel, att_pos, cmd)
+                on_frame(k, fr.def_pos, fr.def_vel, fr.att_pos, cmd)
             obs.check_command(cmd)
-            qp_failures += int(np.count_nonzero(cmd.qp_failed))
-            clamp_overrides += int(np.count_nonzero(cmd.clamp_overrode))
             max_u = max(max_u, float(np.max(np.hypot(cmd.u[:, 0], cmd.u[:, 1]), initial=0.0)))
-            if k + 1 < sim.n_frames:
-                world.step_frame(cmd.u, scene.attackers[k + 1], sim.frame_dt, observer=obs)
     except Exception as e:  # any exception is the finding, never a crash of the stress run
+        if frames and obs.step >= sim.world_params.substeps(scene.fps):
+            obs.frame, obs.step = frames, 0  # the physics finished: the next frame's controller
         obs.fail(Check.EXCEPTION, f"{type(e).__name__}: {e}")
+    qp_failures, clamp_overrides = sim.stats.qp_failures, sim.stats.clamp_overrides
     return CaseResult(
         seed=case.seed, kind=case.kind.value, frames=frames, steps=obs.steps,
         max_penetration=obs.max_pen, trapped_seconds=obs.trapped_time, max_jump=obs.max_jump,
@@ -288,17 +279,3 @@ def run_case(case: StressCase, world_params: WorldParams | None = None,
         projections=world.n_projections, violations=tuple(obs.violations),
         digest=obs.hash.hexdigest(), wall_seconds=time.perf_counter() - start,
     )
-
-
-def frame_state(sim: Simulation, k: int, def_pos: np.ndarray, att_pos: np.ndarray) -> State:
-    """The controller's input at frame ``k``, built exactly as :class:`Simulation` builds it."""
-    present = np.flatnonzero(np.all(np.isfinite(att_pos), axis=1))
-    holder = sim.scene.puck_holder[k]
-    holder_idx = None
-    if holder is not None:
-        j = sim.scene.attacker_ids.index(holder)
-        if j in present:
-            holder_idx = int(np.searchsorted(present, j))
-    return State(defenders=def_pos, attackers=att_pos[present],
-                 attacker_vel=sim.attacker_vel[k, present], puck_holder=holder_idx)
-

@@ -358,7 +358,7 @@ class World:
                     fx, fy, f = fx * f_max / f, fy * f_max / f, f_max
                 self.max_force_applied = max(self.max_force_applied, f)
                 body.force = (fx, fy)
-            before = [tuple(b.position) for b in self.defender_bodies]
+            before = [(b.position.x, b.position.y) for b in self.defender_bodies]
             self.space.step(dt)
             self._enforce_limits(before)
             if observer is not None:

@@ -35,8 +35,18 @@ def test_scenes_lists_builtins(capsys):
 
 def test_headless_run_writes_trace_and_sidecar(capsys, tmp_path):
     trace = tmp_path / "f.trace.csv"
-    code, out, err = run_cli(capsys, "run", "--scene", "finland", "--no-video", "--duration", "1",
-                             "--trace", str(trace), "--quiet")
+    code, out, err = run_cli(
+        capsys,
+        "run",
+        "--scene",
+        "finland",
+        "--no-video",
+        "--duration",
+        "1",
+        "--trace",
+        str(trace),
+        "--quiet",
+    )
     assert code == 0, err
     assert trace.is_file() and (tmp_path / "f.trace.meta.json").is_file()
     assert "real time" in out
@@ -44,7 +54,9 @@ def test_headless_run_writes_trace_and_sidecar(capsys, tmp_path):
 
 def test_default_outputs_go_to_renders(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    code, _, err = run_cli(capsys, "run", "--scene", "czech", "--no-video", "--duration", "0.5", "-q")
+    code, _, err = run_cli(
+        capsys, "run", "--scene", "czech", "--no-video", "--duration", "0.5", "-q"
+    )
     assert code == 0, err
     assert (tmp_path / "renders" / "czech.trace.csv").is_file()
 
@@ -53,7 +65,10 @@ def test_default_outputs_go_to_renders(capsys, tmp_path, monkeypatch):
     "argv, needle",
     [
         (["run", "--scene", "no_such_scene", "--no-video"], "no_such_scene"),
-        (["run", "--scene", "finland", "--no-video", "--trace", "/nonexistent/dir/x.csv"], "does not exist"),
+        (
+            ["run", "--scene", "finland", "--no-video", "--trace", "/nonexistent/dir/x.csv"],
+            "does not exist",
+        ),
         (["run", "--scene", "finland", "--no-video", "--p", "-1"], "--p"),
         (["run", "--scene", "finland", "--no-video", "--p", "nan"], "--p"),
         (["run", "--scene", "finland", "--no-video", "--duration", "0"], "--duration"),
@@ -71,6 +86,7 @@ def test_bad_input_is_one_line_and_exit_2(capsys, tmp_path, monkeypatch, argv, n
 
 
 def test_module_entry_point_runs():
-    proc = subprocess.run([sys.executable, "-m", "rink_sim", "--help"], capture_output=True, text=True,
-                          timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "rink_sim", "--help"], capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 0 and "run" in proc.stdout

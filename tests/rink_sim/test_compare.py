@@ -26,8 +26,23 @@ def test_compare_stacks_one_panel_per_p(tmp_path):
 
 def test_compare_cli_reports_and_writes(tmp_path, capsys):
     out = tmp_path / "c.mp4"
-    code = main(["compare", "--scene", "czech", "--p", "0.5", "3", "--width", "320",
-                 "--duration", "0.3", "--out", str(out), "-q"])
+    code = main(
+        [
+            "compare",
+            "--scene",
+            "czech",
+            "--p",
+            "0.5",
+            "3",
+            "--width",
+            "320",
+            "--duration",
+            "0.3",
+            "--out",
+            str(out),
+            "-q",
+        ]
+    )
     assert code == 0
     assert out.is_file() and "p = 0.5, 3" in capsys.readouterr().out
 

@@ -48,7 +48,7 @@ def test_commands_come_from_the_same_state(finland_frames):
 
 
 def test_passcut_fires_and_h_matches_the_state(finland_frames):
-    """Pass-cuts happen in the built-in scene; the recorded h is eq. 31 at the recorded positions."""
+    """Pass-cuts happen in the built-in scene; the recorded h is the ellipse h at the positions."""
     d = Params().d
     seen = 0
     for fr in finland_frames:

@@ -92,8 +92,8 @@ def test_kinds_do_what_they_say(cases):
 
 
 # ---------------------------------------------------------------------- the checks catch things
-def test_loop_reproduces_simulation_bit_for_bit():
-    """The stress loop hands the controller the same states as Simulation and gets the same u."""
+def test_observed_run_equals_a_plain_simulation_bit_for_bit():
+    """Observing every physics step does not perturb the run: same states and commands."""
     for seed in (1, 6):
         case = generate(seed, duration=1.0)
         ours: list[tuple[np.ndarray, ...]] = []
