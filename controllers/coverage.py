@@ -33,6 +33,15 @@ class _Columns:
         self.y_flat = np.tile(lay.ys, lay.nx).astype(np.float32)  # y of column-major cells
         self.t0 = -lay.y0 / lay.h - 0.5  # row index of y is (y - y0)/h - 0.5
         self.inv_h = 1.0 / lay.h
+        self.col_start = np.arange(lay.nx) * lay.ny  # first cell of each column
+        self._owners: dict[int, np.ndarray] = {}
+
+    def owners(self, n: int) -> np.ndarray:
+        """(n, 1) defender indices, to broadcast over the columns."""
+        got = self._owners.get(n)
+        if got is None:
+            got = self._owners[n] = np.arange(n)[:, None]
+        return got
 
 
 _COLUMNS: dict[GridLayout, _Columns] = {}
@@ -78,6 +87,7 @@ def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     if n == 1:
         return np.zeros((1, lay.nx), dtype=np.intp), np.full((1, lay.nx), ny, dtype=np.intp)
     pi, pj, pair_of, first = _pairs(n)
+    npair = len(pi)
     d = x[pj] - x[pi]
     dx, dy = d[:, 0], d[:, 1]
     s = np.einsum("ij,ij->i", x, x)
@@ -88,27 +98,37 @@ def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     #   i below j (dy > 0): i's rows r <= t, j's rows r > t: bound #(r <= t) = floor(t) + 1
     #   i above j (dy < 0): i's rows r >= t, j's rows r < t: bound #(r < t) = -floor(-t)
     # i.e. bound = sg floor(sg t) + [sg > 0] with sg = sign(dy), clipped to [0, ny].
-    sg = np.where(dy > 0, 1.0, -1.0)
+    up = dy > 0
+    sg = np.where(up, 1.0, -1.0)
     inv = sg * pre.inv_h / np.where(level, 1.0, dy)
-    bound = (rhs_c * inv + sg * pre.t0)[:, None] - (dx * inv)[:, None] * xs
-    # snap to 1e-9 rows: a cell centre on a bisector (a tie) is then seen exactly by every pair,
-    # also where three bisectors meet, so the tie-break stays consistent
-    np.round(bound, 9, out=bound)
+    # rows 0..npair-1: the pairs' bounds; the last two rows: the column's ends 0 and ny
+    ext = np.empty((npair + 2, lay.nx))
+    ext[npair] = 0.0
+    ext[npair + 1] = ny
+    bound = ext[:npair]
+    np.subtract((rhs_c * inv + sg * pre.t0)[:, None], (dx * inv)[:, None] * xs, out=bound)
+    # snap to 1e-9 rows (np.round(bound, 9), spelled out in place): a cell centre on a bisector
+    # (a tie) is then seen exactly by every pair, also where three bisectors meet, so the
+    # tie-break stays consistent
+    bound *= 1e9
+    np.rint(bound, out=bound)
+    bound /= 1e9
     np.floor(bound, out=bound)
     bound *= sg[:, None]
-    bound += (sg > 0)[:, None]
-    np.clip(bound, 0.0, ny, out=bound)
+    bound += up[:, None]
+    np.maximum(bound, 0.0, out=bound)
+    np.minimum(bound, float(ny), out=bound)
     if level.any():
         # constraint independent of y: i keeps the whole column iff dx x <= rhs_c
         keep_i = np.round(dx[level][:, None] * xs - rhs_c[level][:, None], 9) <= 0.0
         bound[level] = np.where(keep_i, float(ny), 0.0)
-        sg = np.where(level, 1.0, sg)  # level pairs act like "i below j" with that bound
+        up = up | level  # level pairs act like "i below j" with that bound
     # the bound is an upper one for the lower defender of the pair, a lower one for the other
-    lower_side = first != (sg > 0)[pair_of]  # (n, n-1): the bound from j is i's lower bound
-    per = bound[pair_of]  # (n, n-1, nx)
-    a = np.where(lower_side[:, :, None], per, 0.0).max(axis=1)
-    b = np.where(lower_side[:, :, None], float(ny), per).min(axis=1)
-    return a.astype(np.intp), np.maximum(a, b).astype(np.intp)
+    lower_side = first != up[pair_of]  # (n, n-1): the bound from j is i's lower bound
+    a = ext[np.where(lower_side, pair_of, npair)].max(axis=1)
+    b = ext[np.where(lower_side, npair + 1, pair_of)].min(axis=1)
+    np.maximum(a, b, out=b)
+    return a.astype(np.intp), b.astype(np.intp)
 
 
 def cell_mass_centroid(
@@ -148,18 +168,26 @@ def cell_mass_centroid_unchecked(
         flat = flat.astype(np.float64)
 
     lo, hi = column_runs(lay, x)
-    owner, col = np.nonzero(hi > lo)
-    starts = col * ny + lo[owner, col]
-    order = np.argsort(starts, kind="stable")
-    starts, owner, col = starts[order], owner[order], col[order]
-    ends = col * ny + hi[owner, col]
-    if starts[0] != 0 or ends[-1] != flat.size or np.any(ends[:-1] != starts[1:]):
+    nonempty = hi > lo
+    # column-major cell index of each non-empty run's first and one-past-last cell; the start key
+    # packs the owner in (n * start + i): one sort orders the runs and carries their owners
+    key = lo + pre.col_start
+    key *= n
+    key += pre.owners(n)
+    key = key[nonempty]
+    key.sort()
+    ends = (hi + pre.col_start)[nonempty]
+    ends.sort()
+    starts = key // n
+    # the runs tile the grid iff their sorted starts and sorted ends interleave exactly
+    if starts[0] != 0 or ends[-1] != flat.size or (starts[1:] != ends[:-1]).any():
         return _cell_by_cell(lay, flat, x)  # runs do not partition the grid: rounding at a tie
+    owner = key - starts * n
 
     m_run = np.add.reduceat(flat, starts).astype(np.float64)
     my_run = np.add.reduceat(flat * pre.y_flat, starts).astype(np.float64)
     mass = np.bincount(owner, m_run, minlength=n)
-    mx = np.bincount(owner, m_run * pre.xs[col], minlength=n)
+    mx = np.bincount(owner, m_run * pre.xs[starts // ny], minlength=n)
     my = np.bincount(owner, my_run, minlength=n)
     return _finish(lay, x, mass, mx, my)
 
@@ -185,8 +213,8 @@ def _finish(
 ) -> tuple[np.ndarray, np.ndarray]:
     cent = x.copy()
     has = mass > 0
-    cent[has, 0] = mx[has] / mass[has]
-    cent[has, 1] = my[has] / mass[has]
+    np.divide(mx, mass, out=cent[:, 0], where=has)
+    np.divide(my, mass, out=cent[:, 1], where=has)
     return mass * lay.cell_area, cent
 
 
