@@ -30,7 +30,7 @@ class _Columns:
 
     def __init__(self, lay: GridLayout) -> None:
         self.xs = lay.xs
-        self.y_flat = np.tile(lay.ys, lay.nx).astype(np.float32)  # y of column-major cells
+        self.ys32 = lay.ys.astype(np.float32)  # y of a column's cells
         self.t0 = -lay.y0 / lay.h - 0.5  # row index of y is (y - y0)/h - 0.5
         self.inv_h = 1.0 / lay.h
         self.col_start = np.arange(lay.nx) * lay.ny  # first cell of each column
@@ -185,7 +185,9 @@ def cell_mass_centroid_unchecked(
     owner = key - starts * n
 
     m_run = np.add.reduceat(flat, starts).astype(np.float64)
-    my_run = np.add.reduceat(flat * pre.y_flat, starts).astype(np.float64)
+    # q_y phi with y broadcast along each column (a tiled y would be one more grid in cache)
+    flat_y = (flat.reshape(lay.nx, ny) * pre.ys32).reshape(-1)
+    my_run = np.add.reduceat(flat_y, starts).astype(np.float64)
     mass = np.bincount(owner, m_run, minlength=n)
     mx = np.bincount(owner, m_run * pre.xs[starts // ny], minlength=n)
     my = np.bincount(owner, my_run, minlength=n)
