@@ -204,7 +204,7 @@ class Controller:
         speed = np.hypot(u[:, 0], u[:, 1])
         fast = speed > prm.vmax
         overrode = np.zeros(n, dtype=bool)
-        if np.any(fast):
+        if fast.any():
             u[fast] *= (prm.vmax / speed[fast])[:, None]
             for di, ok in held.items():  # held is non-empty only with a puck holder
                 if ok and fast[di] and pu is not None:

@@ -115,7 +115,7 @@ def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     bound /= 1e9
     np.floor(bound, out=bound)
     bound *= sg[:, None]
-    bound += up[:, None]
+    bound += up.astype(np.float64)[:, None]
     np.maximum(bound, 0.0, out=bound)
     np.minimum(bound, float(ny), out=bound)
     if level.any():
@@ -125,8 +125,9 @@ def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]
         up = up | level  # level pairs act like "i below j" with that bound
     # the bound is an upper one for the lower defender of the pair, a lower one for the other
     lower_side = first != up[pair_of]  # (n, n-1): the bound from j is i's lower bound
-    a = ext[np.where(lower_side, pair_of, npair)].max(axis=1)
-    b = ext[np.where(lower_side, npair + 1, pair_of)].min(axis=1)
+    # (n-1, n, nx) gathers reduced over their leading axis: one elementwise max / min
+    a = ext[np.where(lower_side, pair_of, npair).T].max(axis=0)
+    b = ext[np.where(lower_side, npair + 1, pair_of).T].min(axis=0)
     np.maximum(a, b, out=b)
     return a.astype(np.intp), b.astype(np.intp)
 

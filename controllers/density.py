@@ -243,7 +243,9 @@ class DensityGrid:
         self._box = (slice(0, 0), slice(0, 0))
         if len(cols) and len(rows):
             self._box = (slice(cols[0], cols[-1] + 1), slice(rows[0], rows[-1] + 1))
-        self._coords = np.concatenate([lay.xs, lay.ys]).astype(np.float32)
+        self._coords = np.zeros((2, max(lay.nx, lay.ny)), dtype=np.float32)  # padded x; y
+        self._coords[0, :lay.nx] = lay.xs
+        self._coords[1, :lay.ny] = lay.ys
         self._goal_xy = np.asarray(geom.goal, dtype=float)
 
     def empty(self) -> np.ndarray:
@@ -279,7 +281,7 @@ class DensityGrid:
     ) -> np.ndarray:
         """:meth:`phi` for inputs already validated (a :class:`controllers.command.State`)."""
         out_t = out.T
-        nx, m = self.layout.nx, len(att)
+        nx, ny, m = self.layout.nx, self.layout.ny, len(att)
         case = alg3_case(att, puck_holder, self.geometry)
         gc, gr, goal = self._goal[case]
         if m == 0:
@@ -290,17 +292,20 @@ class DensityGrid:
         to_goal = self._goal_xy - att
         dist = np.hypot(to_goal[:, 0], to_goal[:, 1])
         centres = att + vel
-        centres += to_goal * np.divide(self.geometry.goal_offset, dist, out=np.zeros(m),
-                                       where=dist > 0)[:, None]
-        # 1-D Gaussian factors exp(-(q - c)^2 / 2 var), exponent capped at 27 (class docstring)
-        ex = np.empty((m, len(self._coords)), dtype=np.float32)
-        np.subtract(self._coords[:nx], centres[:, :1], out=ex[:, :nx])
-        np.subtract(self._coords[nx:], centres[:, 1:], out=ex[:, nx:])
+        if dist.all():
+            scale = self.geometry.goal_offset / dist
+        else:  # an attacker on the goal point: unit vector 0
+            scale = np.divide(self.geometry.goal_offset, dist, out=np.zeros(m), where=dist > 0)
+        centres += to_goal * scale[:, None]
+        # 1-D Gaussian factors exp(-(q - c)^2 / 2 var), exponent capped at 27 (class docstring);
+        # x (row 0) and y (row 1) side by side, padded to the longer axis, in one call each
+        ex = np.empty((m, *self._coords.shape), dtype=np.float32)
+        np.subtract(self._coords, centres[:, :, None], out=ex)  # float64 maths, float32 out
         ex *= ex
         ex *= -self._inv2var
         np.maximum(ex, -27.0, out=ex)
         np.exp(ex, out=ex)
-        right, left = ex[:, :nx].T, ex[:, nx:]  # R^T (nx, m), L^T (m, ny)
+        right, left = ex[:, 0, :nx].T, ex[:, 1, :ny]  # R^T (nx, m), L^T (m, ny)
         if case is not Alg3Case.NONE:  # Alg. 3 gain of the others' weights, a function of y
             keep = None if puck_holder is None else left[puck_holder].copy()
             left *= self._row_gain[case]
