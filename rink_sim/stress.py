@@ -218,7 +218,17 @@ def add_stress_parser(sub: Any) -> argparse.ArgumentParser:
     """Register the ``stress`` subcommand on ``sub`` (the CLI's subparsers object)."""
     sp = sub.add_parser(
         "stress", help="adversarial generated scenes; check the physics invariants at every step",
-        description=__doc__.split("\n\n")[1].replace("\n", " ") if __doc__ else None,
+        description=(
+            "Generate adversarial scenes (attackers skating through defenders, pile-ups in the "
+            "corners and at the net, players pinned to the boards, 10 m/s attackers with sudden "
+            "reversals, crowds up to 10 v 10, players leaving view, no puck holder, a holder on "
+            "the goal point) and run each through the real world and controller, checking after "
+            "every physics step: bodies on the ice, no sustained deep overlap, no NaN/inf, "
+            "defender speed and every command <= 3 m/s, QP failures handled. Every seed runs "
+            "twice and must give a bit-identical result. Prints a summary table per scenario "
+            "kind; exit status 0 when every check held, 1 on any violation (each listed with "
+            "the seed that reproduces it: --seed-start S --seeds 1), 2 on bad options."
+        ),
     )
     sp.add_argument("--seeds", type=_int_arg("--seeds", 1), default=DEFAULT_SEEDS, metavar="N",
                     help=f"how many seeds (one generated scene each; default {DEFAULT_SEEDS})")
