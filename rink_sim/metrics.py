@@ -12,7 +12,7 @@ on every rink (they are not scaled by the density mapping).
   Params (from the sidecar) and the scene's smoothed velocities :meth:`Scene.attacker_velocities`
   (absent -> 0), exactly what the simulation handed the controller; as a self-check the cells'
   weighted centroids are compared with the trace's ``cent_x, cent_y`` (``centroid_check_m``).
-* **House protection**: the share of the house's phi-mass (house area Y, eqs. 25-27) lying within
+* **House protection**: the share of the house's phi-mass (house area Y, eqs. 24-26) lying within
   :data:`HOUSE_RADIUS` = 2 m of a defender.
 * **Pass-lane blocking**: in frames with a puck holder and at least one in-house receiver (an
   attacker in Y other than the holder), a receiver's lane -- the segment from holder to receiver,

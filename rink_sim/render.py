@@ -3,10 +3,10 @@
 The renderer reads frames; it never touches the physics (no pymunk here). It draws, back to front:
 
 1. the static layers (:mod:`rink_sim.render_rink`, pre-rendered once): ice, house area Y, markings;
-2. the density φ of the frame (paper eqs. 22-30) as a translucent heatmap over the ice where φ
+2. the density φ of the frame (paper eqs. 21-29) as a translucent heatmap over the ice where φ
    lives (x <= the half line), under the markings;
-3. the Voronoi cell edges of the defenders (eq. 5), the pass-cut lanes puck holder -> receiver with
-   the CBF ellipse of each paired defender (eqs. 31-36, Alg. 2), short trails, the recorded
+3. the Voronoi cell edges of the defenders (eq. 2), the pass-cut lanes puck holder -> receiver with
+   the CBF ellipse of each paired defender (eqs. 30-35, Alg. 2), short trails, the recorded
    defenders as hollow dashed "ghosts", velocity arrows, the puck (under the players: hidden
    while carried), the players (defenders blue, puck holder orange, other attackers red: the
    paper's colours, §6) with their ids;
@@ -102,7 +102,7 @@ class Renderer:
         rink: the rink (size, outline, markings).
         options: what to draw.
         scene_name: shown in the title bar.
-        p: the house-area gain of the run (paper eq. 28), shown in the title bar.
+        p: the house-area gain of the run (paper eq. 27), shown in the title bar.
         geometry: the paper's density constants mapped onto ``rink`` (its ``in_house`` outlines Y);
             None skips the house area.
         phi_layout: the grid ``TraceFrame.phi`` lies on (default: the one

@@ -93,7 +93,7 @@ def make_layout(length: float, width_m: float, width_px: int) -> Layout:
 # ---------------------------------------------------------------------------------------- Voronoi
 @dataclass(frozen=True)
 class Cell:
-    """A defender's Voronoi cell clipped to the ice (paper §2.1, eq. 5).
+    """A defender's Voronoi cell clipped to the ice (paper §2.1, eq. 2).
 
     Attributes:
         owner: index of the defender.
@@ -146,7 +146,7 @@ def voronoi_cells(sites: np.ndarray, region: np.ndarray) -> list[Cell]:
     """Voronoi cells of ``sites`` (n, 2) inside the convex polygon ``region`` (K, 2, CCW).
 
     Cell i is ``region`` cut by the half-planes ``(q − (x_i + x_j)/2)·(x_j − x_i) <= 0`` for every
-    other site j — the points closer to x_i than to x_j (paper eq. 5). Coincident sites (closer
+    other site j — the points closer to x_i than to x_j (paper eq. 2). Coincident sites (closer
     than 1 mm) and non-finite sites are skipped as neighbours; a non-finite site has an empty cell.
     Cost O(n² K), cheap for the <= 10 defenders drawn.
     """
@@ -186,10 +186,10 @@ def voronoi_edges(cells: list[Cell]) -> list[tuple[np.ndarray, np.ndarray]]:
 
 # ---------------------------------------------------------------------------------------- shapes
 def ellipse_polygon(x1: np.ndarray, x2: np.ndarray, semi_minor: float, n: int = 48) -> np.ndarray:
-    """The pass-cut ellipse of paper eqs. 31-36 as an (n, 2) polygon [m].
+    """The pass-cut ellipse of paper eqs. 30-35 as an (n, 2) polygon [m].
 
     Centre ``X_o = (X1 + X2)/2``, semi-major ``l/2`` along ``X2 − X1`` (cos θ, sin θ from the
-    difference vector, eqs. 28-29, no arctan), semi-minor ``semi_minor``. A zero-length lane gives a
+    difference vector, eqs. 34-35, no arctan), semi-minor ``semi_minor``. A zero-length lane gives a
     circle of radius ``semi_minor``.
     """
     a = np.asarray(x1, dtype=float)

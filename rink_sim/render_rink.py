@@ -109,7 +109,7 @@ def build_static_layers(rink: Rink, layout: Layout, in_house: HouseTest | None,
     """Draw the rink, the house area Y (when ``house_visible``) and return the frame-size layers.
 
     ``in_house`` is evaluated once on the centre of every supersampled pixel (the paper's house
-    definition, eqs. 17-19, mapped onto the rink by ``controllers.geometry.DensityGeometry``).
+    definition, eqs. 24-26, mapped onto the rink by ``controllers.geometry.DensityGeometry``).
     """
     ss = SUPERSAMPLE
     size = (layout.width * ss, layout.height * ss)

@@ -1,4 +1,4 @@
-"""Parameter sweeps over the house-area gain p (paper eq. 28): man-to-man <-> zone, measured.
+"""Parameter sweeps over the house-area gain p (paper eq. 27): man-to-man <-> zone, measured.
 
 The paper's claim (§5.1, §7): a small p gives man-to-man defence (each defender close to an
 attacker: a small marking distance), a large p gives zone defence (defenders concentrated in the
