@@ -144,6 +144,17 @@ class Controller:
         """A copy of phi (ny, nx) of the latest :meth:`command` (grid: ``self.grid.layout``)."""
         return self._phi.copy(order="K") if self._has_phi else None
 
+    def _in_house(self, points: np.ndarray) -> np.ndarray:
+        """:meth:`DensityGeometry.in_house` (eqs. 25-27) on plain floats, the same arithmetic:
+        a handful of players per frame costs less this way than in numpy calls."""
+        (cx, cy), r2 = self.geometry.house_centre, self.geometry.house_radius**2
+        (a1, b1, c1), (a2, b2, c2) = self.geometry.house_lines
+        return np.array([
+            (px - cx) ** 2 + (py - cy) ** 2 <= r2 and a1 * px + b1 * py + c1 >= 0
+            and a2 * px + b2 * py + c2 >= 0
+            for px, py in points.tolist()
+        ], dtype=bool).reshape(len(points))
+
     @staticmethod
     def _pair_rows(
         state: State, di: int, ai: int, pu: int
@@ -196,9 +207,8 @@ class Controller:
         failed = np.zeros(n, dtype=bool)
         held: dict[int, bool] = {}
         if pu is not None and len(att) > 1:
-            house = self.geometry.in_house(np.concatenate((x, att)))
-            pairs = passcut.pair_passcut_unchecked(x, att, pu, house[:n], house[n:], self._goal,
-                                                   prm.d)
+            pairs = passcut.pair_passcut_unchecked(x, att, pu, self._in_house(x),
+                                                   self._in_house(att), self._goal, prm.d)
             if pairs:
                 self._filter(pairs, state, pu, un, u, target, h, failed, held)
         speed = np.hypot(u[:, 0], u[:, 1])

@@ -61,7 +61,8 @@ _PAIRS: dict[int, tuple[np.ndarray, ...]] = {}
 
 def _pairs(n: int) -> tuple[np.ndarray, ...]:
     """Index tables for n defenders: unordered pairs ``(pi < pj)``; for each defender i and
-    each other defender j (in order), the pair's index and whether i is its smaller member."""
+    each other defender j (in order), the pair's index and whether i is its smaller member; the
+    (pairs, n) difference matrix."""
     got = _PAIRS.get(n)
     if got is None:
         pi, pj = np.triu_indices(n, 1)
@@ -70,7 +71,10 @@ def _pairs(n: int) -> tuple[np.ndarray, ...]:
         others = np.array([[j for j in range(n) if j != i] for i in range(n)]).reshape(n, n - 1)
         pair_of = np.take_along_axis(index, others, axis=1)  # (n, n-1)
         first = np.arange(n)[:, None] < others  # i is the pair's smaller index
-        got = _PAIRS[n] = (pi, pj, pair_of, first)
+        diff = np.zeros((len(pi), n))  # diff @ x == x[pj] - x[pi] exactly (one rounding)
+        diff[np.arange(len(pi)), pj] = 1.0
+        diff[np.arange(len(pi)), pi] = -1.0
+        got = _PAIRS[n] = (pi, pj, pair_of, first, diff)
     return got
 
 
@@ -86,9 +90,9 @@ def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     n, ny, xs = len(x), lay.ny, pre.xs
     if n == 1:
         return np.zeros((1, lay.nx), dtype=np.intp), np.full((1, lay.nx), ny, dtype=np.intp)
-    pi, pj, pair_of, first = _pairs(n)
+    pi, pj, pair_of, first, diff = _pairs(n)
     npair = len(pi)
-    d = x[pj] - x[pi]
+    d = diff @ x
     dx, dy = d[:, 0], d[:, 1]
     s = np.einsum("ij,ij->i", x, x)
     rhs_c = 0.5 * (s[pj] - s[pi])

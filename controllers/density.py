@@ -247,6 +247,7 @@ class DensityGrid:
         self._coords[0, :lay.nx] = lay.xs
         self._coords[1, :lay.ny] = lay.ys
         self._goal_xy = np.asarray(geom.goal, dtype=float)
+        self._box_gains: dict[tuple[int, int | None], np.ndarray] = {}
 
     def empty(self) -> np.ndarray:
         """An uninitialised (ny, nx) column-major float32 array to pass as ``out``."""
@@ -314,13 +315,26 @@ class DensityGrid:
         np.matmul(right, left, out=out_t)
         cols, rows = self._box
         if cols.stop > cols.start:  # blue-line box: the others' weights * blue_gain
-            box_gain = np.full((m, 1), self.params.blue_gain, dtype=np.float32)
-            if puck_holder is not None:
-                box_gain[puck_holder] = 1.0
-            out_t[cols, rows] = right[cols] @ (left[:, rows] * box_gain)
+            np.matmul(right[cols], left[:, rows] * self._box_gain(m, puck_holder),
+                      out=out_t[cols, rows])
         out_t *= self._base_t
         out_t[gc, gr] += goal
         return out
+
+
+    def _box_gain(self, m: int, puck_holder: int | None) -> np.ndarray:
+        """(m, 1) blue-line gains (eq. 29): ``blue_gain`` for all but the puck holder (cached)."""
+        key = (m, puck_holder)
+        got = self._box_gains.get(key)
+        if got is None:
+            if len(self._box_gains) > 64:
+                self._box_gains.clear()
+            got = np.full((m, 1), self.params.blue_gain, dtype=np.float32)
+            if puck_holder is not None:
+                got[puck_holder] = 1.0
+            got.setflags(write=False)
+            self._box_gains[key] = got
+        return got
 
 
 def _transposed(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
