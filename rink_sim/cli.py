@@ -29,30 +29,29 @@ EPILOG = """examples:
 """
 
 
-def _positive_float(name: str) -> Callable[[str], float]:
+def _float_arg(name: str, strict: bool) -> Callable[[str], float]:
+    """argparse type: a finite number > 0 (``strict``) or >= 0; the message names the option."""
+    bound = "> 0" if strict else ">= 0"
+
     def parse(s: str) -> float:
         try:
             v = float(s)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {s!r}") from None
-        if not v > 0 or v != v or v == float("inf"):
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {s!r}")
+        ok = (v > 0 if strict else v >= 0) and v != float("inf")  # NaN fails both comparisons
+        if not ok:
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number {bound}, got {s!r}")
         return v
 
     return parse
+
+
+def _positive_float(name: str) -> Callable[[str], float]:
+    return _float_arg(name, strict=True)
 
 
 def _nonneg_float(name: str) -> Callable[[str], float]:
-    def parse(s: str) -> float:
-        try:
-            v = float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {s!r}") from None
-        if not v >= 0 or v == float("inf"):
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number >= 0, got {s!r}")
-        return v
-
-    return parse
+    return _float_arg(name, strict=False)
 
 
 class _Parser(argparse.ArgumentParser):
