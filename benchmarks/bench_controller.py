@@ -6,7 +6,8 @@ implementations run in the same process, interleaved in rounds, and each step is
 ``time.perf_counter``; the medians are reported with their ratio and the largest centroid
 difference [m]. Targets (issue 2): >= 25x faster, centroids within 1 cm, <= 0.4 ms per step.
 
-Run: ``.venv/bin/python benchmarks/bench_controller.py [--rounds 3] [--steps 2000]``.
+Run: ``.venv/bin/python benchmarks/bench_controller.py [--rounds 3] [--steps 2000] [--parts]``
+(``--parts`` adds a per-part breakdown of the fast step).
 The machine is shared: the load average is printed next to the figures.
 """
 
@@ -25,7 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from reference_controller import ReferenceController  # noqa: E402
 
+from controllers import passcut  # noqa: E402
 from controllers.command import Controller, State  # noqa: E402
+from controllers.coverage import cell_mass_centroid_unchecked, column_runs  # noqa: E402
 
 CONFIGS = {
     "pass-cut active": State(
@@ -56,11 +59,31 @@ def _median_ms(fn, state: State, steps: int) -> float:
     return 1e3 * statistics.median(times)
 
 
+def _parts_us(ctrl: Controller, state: State, steps: int) -> dict[str, float]:
+    """Median microseconds of each part of one step, each timed alone (so it runs hot in cache;
+    the parts add up to less than a full step)."""
+    x, att, vel, pu = state.defenders, state.attackers, state.attacker_vel, state.puck_holder
+    lay, phi = ctrl.grid.layout, ctrl.grid.empty()
+    ctrl.grid.phi_unchecked(att, vel, pu, phi)
+    parts = {
+        "density": lambda _: ctrl.grid.phi_unchecked(att, vel, pu, phi),
+        "cells": lambda _: cell_mass_centroid_unchecked(lay, phi, x),
+        "(of which column runs)": lambda _: column_runs(lay, x),
+    }
+    if pu is not None:
+        din, ain = ctrl.geometry.in_house(x), ctrl.geometry.in_house(att)
+        parts["pairing"] = lambda _: passcut.pair_passcut_unchecked(x, att, pu, din, ain,
+                                                                    ctrl._goal, ctrl.params.d)
+    return {name: 1e3 * _median_ms(fn, state, steps) for name, fn in parts.items()}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=2000, help="fast steps per round")
     ap.add_argument("--ref-steps", type=int, default=20, help="reference steps per round")
+    ap.add_argument("--parts", action="store_true",
+                    help="also time the density, cells and pairing parts of a fast step alone")
     args = ap.parse_args()
 
     fast = Controller()
@@ -85,6 +108,9 @@ def main() -> int:
         print(f"  median: fast {f:.3f} ms/step, reference {r:.2f} ms/step, ratio {r / f:.1f}x; "
               f"largest centroid difference {dcent:.2e} m; largest command difference "
               f"{du:.2e} m/s")
+        if args.parts:
+            print("  parts alone (us): " + ", ".join(
+                f"{k} {v:.0f}" for k, v in _parts_us(fast, state, args.steps // 2).items()))
     print("\nload average after: " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
     return 0
 
