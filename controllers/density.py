@@ -248,6 +248,7 @@ class DensityGrid:
         self._coords[1, :lay.ny] = lay.ys
         self._goal_xy = np.asarray(geom.goal, dtype=float)
         self._box_gains: dict[tuple[int, int | None], np.ndarray] = {}
+        self._alg3: dict[tuple[Alg3Case, int, int | None], np.ndarray] = {}
 
     def empty(self) -> np.ndarray:
         """An uninitialised (ny, nx) column-major float32 array to pass as ``out``."""
@@ -308,10 +309,7 @@ class DensityGrid:
         np.exp(ex, out=ex)
         right, left = ex[:, 0, :nx].T, ex[:, 1, :ny]  # R^T (nx, m), L^T (m, ny)
         if case is not Alg3Case.NONE:  # Alg. 3 gain of the others' weights, a function of y
-            keep = None if puck_holder is None else left[puck_holder].copy()
-            left *= self._row_gain[case]
-            if keep is not None:
-                left[puck_holder] = keep
+            left *= self._alg3_gains(case, m, puck_holder)
         np.matmul(right, left, out=out_t)
         cols, rows = self._box
         if cols.stop > cols.start:  # blue-line box: the others' weights * blue_gain
@@ -321,6 +319,21 @@ class DensityGrid:
         out_t[gc, gr] += goal
         return out
 
+
+    def _alg3_gains(self, case: Alg3Case, m: int, puck_holder: int | None) -> np.ndarray:
+        """(m, ny) Alg. 3 gains of the attackers' y factors: the case's row gain for all but the
+        puck holder, whose row is 1 (its weight is never lowered); cached."""
+        key = (case, m, puck_holder)
+        got = self._alg3.get(key)
+        if got is None:
+            if len(self._alg3) > 64:
+                self._alg3.clear()
+            got = np.repeat(self._row_gain[case][None, :], m, axis=0)
+            if puck_holder is not None:
+                got[puck_holder] = 1.0
+            got.setflags(write=False)
+            self._alg3[key] = got
+        return got
 
     def _box_gain(self, m: int, puck_holder: int | None) -> np.ndarray:
         """(m, 1) blue-line gains (eq. 29): ``blue_gain`` for all but the puck holder (cached)."""
