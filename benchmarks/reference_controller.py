@@ -2,7 +2,7 @@
 
 No precomputation beyond the grid's cell centres and the ice mask (the rink does not change):
 every frame evaluates each weight's full 2-D Gaussian on the whole grid, applies the gains of
-eqs. 24-30 and Alg. 3 with boolean masks, assigns every cell to its nearest defender (eq. 2) and
+eqs. 23-29 and Alg. 3 with boolean masks, assigns every cell to its nearest defender (eq. 2) and
 sums each Voronoi cell through its own boolean mask (eqs. 6-7). Float64 throughout. The pass-cut
 pairing and the CBF filter are the product's own (:mod:`controllers.passcut`,
 :mod:`controllers.cbf`),

@@ -1,9 +1,9 @@
-"""Ellipsoidal control barrier function for the pass cut (paper §5.2, eqs. 31-37).
+"""Ellipsoidal control barrier function for the pass cut (paper §5.2, eqs. 30-36).
 
 X is the defender, X1 the receiver (the attacker to block), X2 the puck holder. With
-``δ = X2 − X1``, ``l = |δ|``, ``e = δ/l = (cos θ, sin θ)`` (eqs. 35-36, never ``arctan``),
-``n = (−sin θ, cos θ)``, ``X_o = (X1 + X2)/2`` (eq. 33), ``a = l/2``, ``b = d/2`` and
-``r = X − X_o``, the barrier of eq. 31 with the matrix of eq. 32 is
+``δ = X2 − X1``, ``l = |δ|``, ``e = δ/l = (cos θ, sin θ)`` (eqs. 34-35, never ``arctan``),
+``n = (−sin θ, cos θ)``, ``X_o = (X1 + X2)/2`` (eq. 32), ``a = l/2``, ``b = d/2`` and
+``r = X − X_o``, the barrier of eq. 30 with the matrix of eq. 31 is
 
     P = e eᵀ/a² + n nᵀ/b²,     h = 1 − rᵀ P r = 1 − α²/a² − β²/b²,   α = e·r, β = n·r.
 
@@ -24,7 +24,7 @@ direction reported is δ/l (or (1, 0) when l = 0 exactly); it does not enter P. 
 l = d; its gradients jump there (the floor is not differentiable), which only matters when two
 attackers are within d (1 cm) of each other.
 
-The filter (eq. 37 with α(h) = γ h, inside the QP u = argmin ‖u − u_nom‖²): writing the
+The filter (eq. 36 with α(h) = γ h, inside the QP u = argmin ‖u − u_nom‖²): writing the
 constraint as ``A·u ≥ B`` with ``A = ∂h/∂X``, ``B = −γ h − ∂h/∂X1·V1 − ∂h/∂X2·V2``, the row is
 divided by ‖A‖ before solving (P is ~4·10⁴ for d = 0.01); ``â·u ≥ b̂``. Closed form:
 ``u = u_nom + max(0, b̂ − â·u_nom) â``. ``CbfSolver.CLOSED_FORM`` (the default, and the one the
@@ -66,7 +66,7 @@ _PIQP: dict[str, Any] = {
 
 @dataclass(frozen=True, eq=False)
 class Ellipse:
-    """The pass-cut ellipse of eqs. 32-36: ``centre`` X_o, matrix ``P``, effective length ``l``
+    """The pass-cut ellipse of eqs. 31-35: ``centre`` X_o, matrix ``P``, effective length ``l``
     (``max(|X2 − X1|, d)``) and the direction ``cos``, ``sin`` of X2 − X1."""
 
     centre: np.ndarray
@@ -81,8 +81,8 @@ class CbfResult:
     """Output of :func:`cbf_filter`.
 
     ``u`` the filtered command (2,); ``h`` the barrier value at X; ``constraint`` the scaled slack
-    ``â·u − b̂`` of eq. 37 at ``u`` (m/s; ≥ 0 means the CBF condition holds; when ∂h/∂X vanishes it
-    is the unscaled ``−B``); ``active`` whether u_nom violated eq. 37, so the filter had to change
+    ``â·u − b̂`` of eq. 36 at ``u`` (m/s; ≥ 0 means the CBF condition holds; when ∂h/∂X vanishes it
+    is the unscaled ``−B``); ``active`` whether u_nom violated eq. 36, so the filter had to change
     it; ``failed`` whether the problem was infeasible or the solver failed and ``u`` is the
     documented fallback.
     """
@@ -147,7 +147,7 @@ def _h_and_parts(
 
 
 def h_values_unchecked(points: list[Vec], X1: Vec, X2: Vec, d: float) -> list[float]:
-    """Eq. 31's h at each of ``points`` for one ellipse (validated plain floats).
+    """Eq. 30's h at each of ``points`` for one ellipse (validated plain floats).
 
     The same arithmetic as :func:`h`, with the ellipse's frame computed once (Alg. 2 evaluates
     h for every free defender against one receiver).
@@ -177,7 +177,7 @@ def _grads(X: Vec, X1: Vec, X2: Vec, d: float) -> tuple[float, Vec, Vec, Vec, fl
 
 
 def ellipse(X1: np.ndarray, X2: np.ndarray, d: float) -> Ellipse:
-    """The ellipse with vertices X1, X2 and minor axis d (eqs. 32-36; length floored at d)."""
+    """The ellipse with vertices X1, X2 and minor axis d (eqs. 31-35; length floored at d)."""
     x1, x2, d = _vec("X1", X1), _vec("X2", X2), _width(d)
     xo, yo, length, c, s, _ = _frame(x1[0], x1[1], x2[0], x2[1], d)
     ia, ib = 4.0 / (length * length), 4.0 / (d * d)
@@ -190,14 +190,14 @@ def ellipse(X1: np.ndarray, X2: np.ndarray, d: float) -> Ellipse:
 
 
 def h(X: np.ndarray, X1: np.ndarray, X2: np.ndarray, d: float) -> float:
-    """Eq. 31: ``h = 1 − (X − X_o)ᵀ P (X − X_o)``; ≥ 0 inside the ellipse between X1 and X2."""
+    """Eq. 30: ``h = 1 − (X − X_o)ᵀ P (X − X_o)``; ≥ 0 inside the ellipse between X1 and X2."""
     return _h_and_parts(_vec("X", X), _vec("X1", X1), _vec("X2", X2), _width(d))[0]
 
 
 def grad_h(
     X: np.ndarray, X1: np.ndarray, X2: np.ndarray, d: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """∂h/∂X, ∂h/∂X1, ∂h/∂X2 of eq. 31, each (2,), as derived in the module docstring."""
+    """∂h/∂X, ∂h/∂X1, ∂h/∂X2 of eq. 30, each (2,), as derived in the module docstring."""
     _, gx, g1, g2, _ = _grads(_vec("X", X), _vec("X1", X1), _vec("X2", X2), _width(d))
     return np.array(gx), np.array(g1), np.array(g2)
 
@@ -205,7 +205,7 @@ def grad_h(
 def _row(
     X: Vec, X1: Vec, X2: Vec, V1: Vec, V2: Vec, d: float, gamma: float
 ) -> tuple[float, float, float, bool, float, float]:
-    """Scaled row of eq. 37: âx, ây, b̂, whether ‖A‖ is usable, h and the unscaled B."""
+    """Scaled row of eq. 36: âx, ây, b̂, whether ‖A‖ is usable, h and the unscaled B."""
     hv, (ax, ay), g1, g2, pmax = _grads(X, X1, X2, d)
     big_b = -gamma * hv - (g1[0] * V1[0] + g1[1] * V1[1]) - (g2[0] * V2[0] + g2[1] * V2[1])
     norm = math.hypot(ax, ay)
@@ -290,7 +290,7 @@ def cbf_filter(
     vmax: float | None = None,
     solver: CbfSolver | str = CbfSolver.CLOSED_FORM,
 ) -> CbfResult:
-    """CBF filter of eq. 37: ``u = argmin ‖u − u_nom‖²`` s.t. ``∂h/∂X·u + ∂h/∂X1·V1 + ∂h/∂X2·V2
+    """CBF filter of eq. 36: ``u = argmin ‖u − u_nom‖²`` s.t. ``∂h/∂X·u + ∂h/∂X1·V1 + ∂h/∂X2·V2
     ≥ −γ h`` (γ = ``alpha_gain``, the paper's α(h) = h), X1/V1 the receiver, X2/V2 the puck holder.
 
     ``solver`` is ``CbfSolver.CLOSED_FORM`` (default; the product's choice, exact and fastest) or
@@ -382,7 +382,7 @@ def cbf_slack(
     d: float,
     alpha_gain: float = 1.0,
 ) -> float:
-    """Scaled slack of eq. 37 at a given u, as in ``CbfResult.constraint`` (≥ 0: condition holds).
+    """Scaled slack of eq. 36 at a given u, as in ``CbfResult.constraint`` (≥ 0: condition holds).
 
     Used to tell whether a later speed clamp (``ClampMode.PAPER``) broke the CBF condition.
     """

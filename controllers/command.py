@@ -1,8 +1,8 @@
 """The paper's comprehensive loop (Alg. 4): one frame's state in, every defender's command out.
 
-Per frame: the density phi from the attackers (eqs. 22-30, Alg. 3), the defenders' Voronoi cells,
+Per frame: the density phi from the attackers (eqs. 21-29, Alg. 3), the defenders' Voronoi cells,
 their masses and centroids (eqs. 2, 6, 7), ``u_nom = -k (x - cent)`` (eq. 8), the pass-cut pairs
-(Alg. 2), the ellipsoidal-CBF filter (eqs. 31-37) for each paired defender, and the speed limit
+(Alg. 2), the ellipsoidal-CBF filter (eqs. 30-36) for each paired defender, and the speed limit
 ``|u| <= vmax``. With ``ClampMode.PAPER`` (the default, the paper's order) the limit is a clamp
 after the filter; when the clamp turns a command that met the CBF condition into one that does
 not, ``Command.clamp_overrode`` says so and the ``controllers`` logger records it at INFO level.
@@ -58,7 +58,7 @@ class State:
     Attributes:
         defenders: (n, 2) defender positions [m], n >= 1 (4 or 5 in a game).
         attackers: (m, 2) positions of the attackers present [m]; m may be 0.
-        attacker_vel: (m, 2) their velocities [m/s] (eq. 22's Pdot_i).
+        attacker_vel: (m, 2) their velocities [m/s] (eq. 21's Pdot_i).
         puck_holder: index into ``attackers`` of the puck holder, or None.
 
     Raises:
@@ -102,7 +102,7 @@ class Command:
         mass: (n,) mass of the cell (eq. 6).
         target: (n,) index into the state's attackers of the receiver whose lane the defender
             cuts (Alg. 2), -1 for none.
-        h: (n,) ellipsoidal barrier value (eq. 31) for paired defenders, NaN otherwise.
+        h: (n,) ellipsoidal barrier value (eq. 30) for paired defenders, NaN otherwise.
         clamp_overrode: (n,) the speed clamp turned a CBF-feasible command into a violating one.
         qp_failed: (n,) the filter could not solve its problem and used its documented fallback.
     """
@@ -145,7 +145,7 @@ class Controller:
         return self._phi.copy(order="K") if self._has_phi else None
 
     def _in_house(self, points: np.ndarray) -> np.ndarray:
-        """:meth:`DensityGeometry.in_house` (eqs. 25-27) on plain floats, the same arithmetic:
+        """:meth:`DensityGeometry.in_house` (eqs. 24-26) on plain floats, the same arithmetic:
         a handful of players per frame costs less this way than in numpy calls."""
         (cx, cy), r2 = self.geometry.house_centre, self.geometry.house_radius**2
         (a1, b1, c1), (a2, b2, c2) = self.geometry.house_lines
@@ -159,7 +159,7 @@ class Controller:
     def _pair_rows(
         state: State, di: int, ai: int, pu: int
     ) -> tuple[cbf.Vec, cbf.Vec, cbf.Vec, cbf.Vec, cbf.Vec]:
-        """X, X1, X2, V1, V2 of eq. 37 for defender ``di`` cutting attacker ``ai``, as floats."""
+        """X, X1, X2, V1, V2 of eq. 36 for defender ``di`` cutting attacker ``ai``, as floats."""
         x, att, vel = state.defenders, state.attackers, state.attacker_vel
         return (
             (float(x[di, 0]), float(x[di, 1])), (float(att[ai, 0]), float(att[ai, 1])),
@@ -171,7 +171,7 @@ class Controller:
         self, pairs: list[tuple[int, int]], state: State, pu: int, un: np.ndarray, u: np.ndarray,
         target: np.ndarray, h: np.ndarray, failed: np.ndarray, held: dict[int, bool],
     ) -> None:
-        """The CBF filter (eq. 37) for each pass-cut pair, written into the per-defender rows."""
+        """The CBF filter (eq. 36) for each pass-cut pair, written into the per-defender rows."""
         prm = self.params
         x, att, vel = state.defenders, state.attackers, state.attacker_vel
         if prm.solver is CbfSolver.CLOSED_FORM and prm.clamp_mode is not ClampMode.QP:

@@ -1,22 +1,22 @@
-"""The density phi(q) of paper section 5.1 (eqs. 22-30 and Alg. 3).
+"""The density phi(q) of paper section 5.1 (eqs. 21-29 and Alg. 3).
 
 phi is the sum of one weight per attacker and one for the goal:
 
-* weight centre of attacker i (eq. 22): ``P_wi = P_i + o * (P_goal - P_i)/|P_goal - P_i| + Pdot_i``
+* weight centre of attacker i (eq. 21): ``P_wi = P_i + o * (P_goal - P_i)/|P_goal - P_i| + Pdot_i``
   (``o`` = 1 m; an attacker exactly on the goal point gets the unit vector 0);
-* each weight is the normalised 2-D Gaussian pdf with covariance ``sigma2 * I`` (eq. 23). All
+* each weight is the normalised 2-D Gaussian pdf with covariance ``sigma2 * I`` (eq. 22). All
   weights share one covariance, so the normalisation ``1 / (2 pi sigma2)`` is a common factor: it
   scales every cell mass alike and leaves centroids and commands unchanged;
-* attacker weights * distance gain ``max(0, (25 - |P_goal - q|) / 25)`` (eq. 24, clamped: a density
-  is >= 0) and * ``p`` inside the house area Y (eqs. 25-28);
-* the goal weight is the Gaussian at ``P_goal`` * ``1.5 p`` inside Y and 0 outside (eq. 28). Eq. 24
+* attacker weights * distance gain ``max(0, (25 - |P_goal - q|) / 25)`` (eq. 23, clamped: a density
+  is >= 0) and * ``p`` inside the house area Y (eqs. 24-27);
+* the goal weight is the Gaussian at ``P_goal`` * ``1.5 p`` inside Y and 0 outside (eq. 27). Eq. 23
   defines the distance gain for ``i in {1..n}`` only, so the goal weight carries none;
 * Alg. 3 (puck holder ``pu`` with ``x_pu <= 10``): every other attacker's weight * 0.1 on the puck
   holder's side of ``y = 15`` and * 0.05 on the far side; the goal weight kept only on the puck
   holder's side and ``x < 10`` (lower case: ``y < 15``; upper case: ``y > 15``). "i != J" of Alg. 3
   is read as i != pu: the puck holder's own weight is never lowered;
-* blue-line box (eq. 29): non-puck-holder attacker weights * 0.1 inside the closed box;
-* zero for ``x > 30`` (eq. 30) and off the ice Q (the rink's outline polygon).
+* blue-line box (eq. 28): non-puck-holder attacker weights * 0.1 inside the closed box;
+* zero for ``x > 30`` (eq. 29) and off the ice Q (the rink's outline polygon).
 
 Without a puck holder Alg. 3 does nothing and every attacker counts as a non-puck-holder for the
 blue-line gain. :func:`phi_points` evaluates this plainly at arbitrary points; :class:`DensityGrid`
@@ -92,7 +92,7 @@ def alg3_case(
 def weight_centres(
     attackers: np.ndarray, attacker_vel: np.ndarray, geometry: DensityGeometry
 ) -> np.ndarray:
-    """Eq. 22: ``P_wi = P_i + o (P_goal - P_i)/|P_goal - P_i| + Pdot_i``; at the goal the unit
+    """Eq. 21: ``P_wi = P_i + o (P_goal - P_i)/|P_goal - P_i| + Pdot_i``; at the goal the unit
     vector is 0."""
     att = np.asarray(attackers, dtype=float).reshape(-1, 2)
     to_goal = np.asarray(geometry.goal) - att
@@ -103,7 +103,7 @@ def weight_centres(
 
 
 def distance_gain(points: np.ndarray, geometry: DensityGeometry) -> np.ndarray:
-    """Eq. 24 with the clamp: ``max(0, (R - |P_goal - q|) / R)``, R = 25 m on the paper rink."""
+    """Eq. 23 with the clamp: ``max(0, (R - |P_goal - q|) / R)``, R = 25 m on the paper rink."""
     q = np.asarray(points, dtype=float).reshape(-1, 2)
     r = geometry.distance_radius
     dist = np.hypot(q[:, 0] - geometry.goal[0], q[:, 1] - geometry.goal[1])
@@ -135,7 +135,7 @@ def alg3_goal_kept(points: np.ndarray, case: Alg3Case, geometry: DensityGeometry
 
 
 def gaussian(points: np.ndarray, centre: np.ndarray, variance: float) -> np.ndarray:
-    """Normalised isotropic 2-D Gaussian pdf ``N(q; centre, variance * I)`` (eq. 23)."""
+    """Normalised isotropic 2-D Gaussian pdf ``N(q; centre, variance * I)`` (eq. 22)."""
     q = np.asarray(points, dtype=float).reshape(-1, 2)
     d2 = (q[:, 0] - centre[0]) ** 2 + (q[:, 1] - centre[1]) ** 2
     return np.exp(-d2 / (2.0 * variance)) / (2.0 * math.pi * variance)
@@ -150,7 +150,7 @@ def phi_points(
     geometry: DensityGeometry | None = None,
     outline: np.ndarray | None = None,
 ) -> np.ndarray:
-    """phi at arbitrary points ``q`` (N, 2), written plainly from eqs. 22-30 and Alg. 3.
+    """phi at arbitrary points ``q`` (N, 2), written plainly from eqs. 21-29 and Alg. 3.
 
     ``params`` defaults to the paper's, ``geometry`` to ``DensityGeometry.paper(params)``, and
     ``outline`` (the ice Q) to the paper rink's; pass all three for another rink. Returns (N,)
@@ -169,17 +169,17 @@ def phi_points(
 
     phi = np.zeros(len(pts))
     for i, centre in enumerate(weight_centres(att, vel, geom)):
-        w = gaussian(pts, centre, var) * gain_d  # W*_i, eq. 24
-        w = np.where(house, w * prm.p, w)  # W**_i, eq. 28
+        w = gaussian(pts, centre, var) * gain_d  # W*_i, eq. 23
+        w = np.where(house, w * prm.p, w)  # W**_i, eq. 27
         if i != puck_holder:
             w = w * alg3_attacker_gain(pts, case, prm, geom)  # W***_i, Alg. 3
-            w = np.where(blue, w * prm.blue_gain, w)  # W****_i, eq. 29
+            w = np.where(blue, w * prm.blue_gain, w)  # W****_i, eq. 28
         phi += w
     w_goal = gaussian(pts, np.asarray(geom.goal), var)
-    w_goal = np.where(house, w_goal * prm.goal_house_gain * prm.p, 0.0)  # eq. 28
+    w_goal = np.where(house, w_goal * prm.goal_house_gain * prm.p, 0.0)  # eq. 27
     w_goal = np.where(alg3_goal_kept(pts, case, geom), w_goal, 0.0)  # Alg. 3
     phi += w_goal
-    phi[pts[:, 0] > geom.half_x] = 0.0  # eq. 30
+    phi[pts[:, 0] > geom.half_x] = 0.0  # eq. 29
     phi[~points_in_polygon(pts, poly)] = 0.0  # q in Q only
     return phi
 
@@ -290,7 +290,7 @@ class DensityGrid:
             out_t.fill(0.0)
             out_t[gc, gr] = goal
             return out
-        # weight centres (eq. 22)
+        # weight centres (eq. 21)
         to_goal = self._goal_xy - att
         dist = np.hypot(to_goal[:, 0], to_goal[:, 1])
         centres = att + vel
@@ -336,7 +336,7 @@ class DensityGrid:
         return got
 
     def _box_gain(self, m: int, puck_holder: int | None) -> np.ndarray:
-        """(m, 1) blue-line gains (eq. 29): ``blue_gain`` for all but the puck holder (cached)."""
+        """(m, 1) blue-line gains (eq. 28): ``blue_gain`` for all but the puck holder (cached)."""
         key = (m, puck_holder)
         got = self._box_gains.get(key)
         if got is None:

@@ -92,22 +92,22 @@ HalfPlane = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class DensityGeometry:
-    """The paper's positional density constants (eqs. 22-30, Alg. 3) placed on one rink.
+    """The paper's positional density constants (eqs. 21-29, Alg. 3) placed on one rink.
 
     A paper position ``q_p`` maps to ``q_r = s*q_p + t`` with ``s = (half_x - G_r.x) / (30 - 6)``
     and ``t = G_r - s*G_p`` (docs/ARCHITECTURE.md); paper lengths scale by ``s``. On the paper rink
     ``s == 1`` and ``t == 0`` exactly, so every constant is reproduced bit for bit.
 
     Attributes:
-        goal: density goal point ``P_goal`` (eq. 22). scale: ``s``. half_x: the half line (eq. 30).
-        goal_offset: weight centres lie this far goal-side of an attacker (eq. 22).
-        distance_radius: ``R`` of the distance gain ``max(0, (R - |P_goal - q|) / R)`` (eq. 24).
-        house_centre, house_radius: the circle of the house area Y (eq. 27).
-        house_lines: the two wedge lines (eqs. 25-26) as half-planes that contain Y; on the paper
+        goal: density goal point ``P_goal`` (eq. 21). scale: ``s``. half_x: the half line (eq. 29).
+        goal_offset: weight centres lie this far goal-side of an attacker (eq. 21).
+        distance_radius: ``R`` of the distance gain ``max(0, (R - |P_goal - q|) / R)`` (eq. 23).
+        house_centre, house_radius: the circle of the house area Y (eq. 26).
+        house_lines: the two wedge lines (eqs. 24-25) as half-planes that contain Y; on the paper
             rink ``x + y - 20 >= 0`` (above ``y = -x + 20``) and ``x - y + 10 >= 0`` (below
             ``y = x + 10``): a 90 degree wedge with apex (5, 15), opening towards +x.
         alg3_x, alg3_y: Alg. 3's ``x <= 10`` threshold and ``y = 15`` split.
-        blue_box: ``(x_lo, x_hi, y_lo, y_hi)`` of the blue-line box (eq. 29).
+        blue_box: ``(x_lo, x_hi, y_lo, y_hi)`` of the blue-line box (eq. 28).
     """
 
     goal: tuple[float, float]
@@ -176,11 +176,11 @@ class DensityGeometry:
         )
 
     def variance(self, sigma2: float) -> float:
-        """The Gaussians' variance on this rink: ``s**2 * sigma2`` (eq. 23, a paper area)."""
+        """The Gaussians' variance on this rink: ``s**2 * sigma2`` (eq. 22, a paper area)."""
         return self.scale**2 * sigma2
 
     def in_house(self, points: np.ndarray) -> np.ndarray:
-        """Which of ``points`` (N, 2) lie in the house area Y (eqs. 25-27); boundaries are in."""
+        """Which of ``points`` (N, 2) lie in the house area Y (eqs. 24-26); boundaries are in."""
         q = np.asarray(points, dtype=float).reshape(-1, 2)
         x, y = q[:, 0], q[:, 1]
         cx, cy = self.house_centre
@@ -190,7 +190,7 @@ class DensityGeometry:
         return inside
 
     def in_blue_box(self, points: np.ndarray) -> np.ndarray:
-        """Which of ``points`` (N, 2) lie in the closed blue-line box (eq. 29)."""
+        """Which of ``points`` (N, 2) lie in the closed blue-line box (eq. 28)."""
         q = np.asarray(points, dtype=float).reshape(-1, 2)
         x0, x1, y0, y1 = self.blue_box
         return (q[:, 0] >= x0) & (q[:, 0] <= x1) & (q[:, 1] >= y0) & (q[:, 1] <= y1)

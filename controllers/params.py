@@ -2,7 +2,7 @@
 
 The positional constants (goal point, house area, Alg. 3 thresholds, blue-line box, half line) are
 positions on the paper's own 61 m x 30 m rink; :class:`controllers.geometry.DensityGeometry` maps
-them onto other rinks. Equation numbers refer to the paper (eqs. 22-30 density, eqs. 31-36 CBF,
+them onto other rinks. Equation numbers refer to the paper (eqs. 21-29 density, eqs. 30-35 CBF,
 eq. 8 for k).
 """
 
@@ -37,29 +37,29 @@ class Params:
     """The controller's parameters. Defaults reproduce the paper.
 
     Tunable:
-        p: house-area gain (eq. 28); small = man-to-man, large = zone defence.
+        p: house-area gain (eq. 27); small = man-to-man, large = zone defence.
         k: coverage gain of ``u_nom = -k (x - cent)`` (eq. 8).
-        d: minor axis of the pass-cut ellipse [m] (eqs. 31-32).
-        sigma2: variance of each weight's isotropic Gaussian, ``Sigma = sigma2 * I`` [m^2] (eq. 23).
-        goal: the paper's goal point ``P_goal`` [m] (eq. 22).
+        d: minor axis of the pass-cut ellipse [m] (eqs. 30-31).
+        sigma2: variance of each weight's isotropic Gaussian, ``Sigma = sigma2 * I`` [m^2] (eq. 22).
+        goal: the paper's goal point ``P_goal`` [m] (eq. 21).
         vmax: defender speed limit [m/s] (Alg. 4).
         grid: density grid spacing [m].
         alpha_gain: class-K function ``alpha(h) = alpha_gain * h`` of the CBF (paper: 1).
         clamp_mode, solver: see :class:`ClampMode`, :class:`CbfSolver`.
 
     Fixed paper constants (paper-rink positions):
-        goal_offset: weight centres lie this far goal-side of the attacker [m] (eq. 22).
-        distance_radius: distance gain ``(R - |P_goal - q|) / R`` [m] (eq. 24), clamped at 0.
-        house_centre, house_radius: circle of the house area Y (eq. 27).
+        goal_offset: weight centres lie this far goal-side of the attacker [m] (eq. 21).
+        distance_radius: distance gain ``(R - |P_goal - q|) / R`` [m] (eq. 23), clamped at 0.
+        house_centre, house_radius: circle of the house area Y (eq. 26).
         house_line_falling, house_line_rising: ``(slope, intercept)`` of ``y = -x + 20`` and
-            ``y = x + 10`` (eqs. 25-26); Y lies above the falling and below the rising line.
-        goal_house_gain: the goal weight is ``* goal_house_gain * p`` inside Y, 0 outside (eq. 28).
+            ``y = x + 10`` (eqs. 24-25); Y lies above the falling and below the rising line.
+        goal_house_gain: the goal weight is ``* goal_house_gain * p`` inside Y, 0 outside (eq. 27).
         alg3_x, alg3_y: Alg. 3 acts when the puck holder has ``x <= alg3_x``; ``y = alg3_y``
             splits the two sides.
         alg3_near_gain, alg3_far_gain: other attackers' weights on the puck holder's side / the far
             side (Alg. 3: 0.1 / 0.05).
-        blue_box: ``(x_lo, x_hi, y_lo, y_hi)`` of the blue-line box (eq. 29); blue_gain its gain.
-        half_line: everything is 0 for ``x > half_line`` (eq. 30).
+        blue_box: ``(x_lo, x_hi, y_lo, y_hi)`` of the blue-line box (eq. 28); blue_gain its gain.
+        half_line: everything is 0 for ``x > half_line`` (eq. 29).
     """
 
     p: float = 2.0

@@ -2,7 +2,7 @@
 
 O = attackers in the house Y other than the puck holder, D = defenders in the house. While both
 are non-empty: take the receiver i ∈ O closest to the goal point, give it the defender
-d ∈ D with the largest ellipsoidal barrier ``h(P_d, P_i, P_puckholder)`` (eq. 31, X1 = receiver,
+d ∈ D with the largest ellipsoidal barrier ``h(P_d, P_i, P_puckholder)`` (eq. 30, X1 = receiver,
 X2 = puck holder), add ``(d, i)`` and remove both. Without a puck holder there is nothing to cut.
 
 Ties are broken deterministically: among receivers at exactly the same distance from the goal, and
@@ -102,7 +102,7 @@ def pair_passcut_unchecked(
     """:func:`pair_passcut` for validated input: float (n, 2) and (m, 2) arrays whose rows that
     take part are finite, an int puck holder in [0, m), bool masks, a finite goal and d in range.
 
-    Eq. 31 is evaluated |O|·|D| times on plain floats, the ellipse frame once per receiver.
+    Eq. 30 is evaluated |O|·|D| times on plain floats, the ellipse frame once per receiver.
     """
     pu = puck_holder
     receivers = [i for i in np.flatnonzero(att_in_house).tolist() if i != pu]

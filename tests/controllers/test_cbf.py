@@ -1,4 +1,4 @@
-"""The ellipsoidal CBF (paper §5.2, eqs. 31-37) against hand-computed values and the maths."""
+"""The ellipsoidal CBF (paper §5.2, eqs. 30-36) against hand-computed values and the maths."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ def v(x: float, y: float) -> np.ndarray:
     return np.array([x, y], dtype=float)
 
 
-# ---------------------------------------------------------------- h and P (eqs. 31-36)
+# ---------------------------------------------------------------- h and P (eqs. 30-35)
 
 # (X1, X2, d, X, expected h) worked by hand from h = 1 − α²/(l/2)² − β²/(d/2)²
 HAND = [
@@ -78,7 +78,7 @@ def test_h_negative_outside_and_positive_inside_between_the_players():
 def test_P_matches_eq32_and_is_spd_with_the_axes_eigenvalues(X1, X2, d):
     el = ellipse(X1, X2, d)
     length = float(np.hypot(*(X2 - X1)))
-    theta = math.atan2(X2[1] - X1[1], X2[0] - X1[0])  # eq. 34, fine in a test
+    theta = math.atan2(X2[1] - X1[1], X2[0] - X1[0])  # eq. 33, fine in a test
     ia, ib = 1 / (length / 2) ** 2, 1 / (d / 2) ** 2
     eq32 = np.array(
         [
@@ -98,7 +98,7 @@ def test_P_matches_eq32_and_is_spd_with_the_axes_eigenvalues(X1, X2, d):
     np.testing.assert_allclose(el.centre, (X1 + X2) / 2)
     assert el.l == pytest.approx(length)
     assert (el.cos, el.sin) == pytest.approx((math.cos(theta), math.sin(theta)))
-    # eq. 31 from the matrix agrees with h
+    # eq. 30 from the matrix agrees with h
     X = v(3.3, 2.1)
     r = X - el.centre
     assert h(X, X1, X2, d) == pytest.approx(1 - r @ el.P @ r, rel=1e-12)

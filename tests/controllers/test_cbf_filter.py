@@ -1,4 +1,4 @@
-"""The CBF filter (eq. 37 inside u = argmin ‖u − u_nom‖²): closed form, piqp, speed polygon."""
+"""The CBF filter (eq. 36 inside u = argmin ‖u − u_nom‖²): closed form, piqp, speed polygon."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ def v(x: float, y: float) -> np.ndarray:
 
 
 def scaled_row(X, X1, X2, V1, V2, d, gamma=1.0):
-    """â, b̂ of eq. 37 built here from h and its gradients: ∂h/∂X·u ≥ −γh − ∂h/∂X1·V1 − ∂h/∂X2·V2."""
+    """â, b̂ of eq. 36 built here from h and its gradients: ∂h/∂X·u ≥ −γh − ∂h/∂X1·V1 − ∂h/∂X2·V2."""
     g, g1, g2 = grad_h(X, X1, X2, d)
     b = -gamma * h(X, X1, X2, d) - g1 @ V1 - g2 @ V2
     norm = np.linalg.norm(g)

@@ -1,4 +1,4 @@
-"""phi against eqs. 22-30 and Alg. 3, computed by hand at chosen points.
+"""phi against eqs. 21-29 and Alg. 3, computed by hand at chosen points.
 
 Constants written out: Gaussians N(q; c, 15 I) = exp(-|q - c|^2 / 30) / (30 pi); distance gain
 (25 - |q - (6, 15)|) / 25 clamped at 0; p = 2; the goal weight is N(q; (6, 15)) * 3 inside Y.
