@@ -75,12 +75,12 @@ def test_h_negative_outside_and_positive_inside_between_the_players():
         (v(7, 2), v(1, 9), 1.0),
     ],
 )
-def test_P_matches_eq32_and_is_spd_with_the_axes_eigenvalues(X1, X2, d):
+def test_P_matches_eq31_and_is_spd_with_the_axes_eigenvalues(X1, X2, d):
     el = ellipse(X1, X2, d)
     length = float(np.hypot(*(X2 - X1)))
     theta = math.atan2(X2[1] - X1[1], X2[0] - X1[0])  # eq. 33, fine in a test
     ia, ib = 1 / (length / 2) ** 2, 1 / (d / 2) ** 2
-    eq32 = np.array(
+    eq31 = np.array(
         [
             [
                 math.cos(theta) ** 2 * ia + math.sin(theta) ** 2 * ib,
@@ -92,7 +92,7 @@ def test_P_matches_eq32_and_is_spd_with_the_axes_eigenvalues(X1, X2, d):
             ],
         ]
     )
-    np.testing.assert_allclose(el.P, eq32, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(el.P, eq31, rtol=1e-12, atol=1e-9)
     np.testing.assert_array_equal(el.P, el.P.T)
     np.testing.assert_allclose(np.linalg.eigvalsh(el.P), sorted([ia, ib]), rtol=1e-10)
     np.testing.assert_allclose(el.centre, (X1 + X2) / 2)
