@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	PYTHONDONTWRITEBYTECODE=1 $(PY) -m pytest -q
 
 demo: $(STAMP)
 	$(PY) -m rink_sim run --scene finland
