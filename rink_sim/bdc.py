@@ -436,12 +436,7 @@ def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
     holder, delays, n_unavail = _holders(selection, tr, game, pp, right, clock, players,
                                          shots, first, n_all, opt, ids_of[pp], att, k0, k1)
     n_def = min(10, max(1, selection.pk_skaters if selection else 4))
-    initial = None
-    if real is not None:
-        p0 = real[0][np.isfinite(real[0, :, 0])]
-        if len(p0) >= n_def:
-            gx, gy = rink.goal_point
-            initial = p0[np.argsort(np.hypot(p0[:, 0] - gx, p0[:, 1] - gy))[:n_def]]
+    initial = None if real is None else start_positions(real[0], rink, n_def)
     report = BdcImportReport(
         str(tr.path), str(ev_path) if ev_path else None, game.game, game.period,
         game.pp_number, pp, pk, bool(right), rule, first + k0, n_frames, tuple(ids_of[pp]),
@@ -455,6 +450,30 @@ def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
                   report.summary(), rink, opt.fps, n_def, tuple(ids_of[pp]), att, att_interp,
                   tuple(holder), None, tuple(ids_of[pk]), real, initial, str(tr.path))
     return scene, report
+
+
+def start_positions(real0: np.ndarray, rink: Rink, n_def: int) -> np.ndarray | None:
+    """Where the simulated defence starts: where the recorded penalty killers were.
+
+    ``real0`` (n_r, 2) holds the recorded killers at the first frame (NaN: out of view). The
+    ``n_def`` seen nearest the goal point take the default-formation slots nearest to them (an
+    optimal assignment); slots left over (killers out of view) keep their formation position.
+    None when no killer is seen (the scene then uses the default formation).
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    from rink_sim.scene import default_formation
+
+    seen = real0[np.all(np.isfinite(real0), axis=1)]
+    if len(seen) == 0:
+        return None
+    gx, gy = rink.goal_point
+    seen = seen[np.argsort(np.hypot(seen[:, 0] - gx, seen[:, 1] - gy), kind="stable")[:n_def]]
+    slots = default_formation(rink, n_def)
+    cost = np.hypot(*(seen[:, None, :] - slots[None, :, :]).transpose(2, 0, 1))
+    rows, cols = linear_sum_assignment(cost)
+    slots[cols] = seen[rows]
+    return slots
 
 
 def _id_order(pid: str) -> tuple[int, float]:

@@ -25,6 +25,7 @@ from rink_sim.bdc import (
     list_power_plays,
 )
 from rink_sim.errors import DataError
+from rink_sim.rink import Rink
 from rink_sim.scene import BOARD_TOL, load_scene, save_scene
 
 FT = 0.3048
@@ -259,3 +260,17 @@ def test_real_power_play(real, name):
     assert np.median(present) <= 7  # tracker team labels are noisy (docs/bdc-import.md)
     for k, h in enumerate(scene.puck_holder):
         assert h is None or np.isfinite(scene.attackers[k, scene.attacker_ids.index(h)]).all()
+
+
+def test_start_positions_use_the_seen_killers_and_fill_the_rest_from_the_formation():
+    from rink_sim.bdc import start_positions
+    from rink_sim.scene import default_formation
+
+    rink = Rink.from_preset("nhl")
+    slots = default_formation(rink, 4)
+    real0 = np.array([[np.nan, np.nan], slots[2] + [0.5, 0.0], [np.nan, np.nan]])
+    got = start_positions(real0, rink, 4)
+    expected = slots.copy()
+    expected[2] = slots[2] + [0.5, 0.0]  # the one seen killer takes the slot nearest to it
+    np.testing.assert_array_equal(got, expected)
+    assert start_positions(np.full((3, 2), np.nan), rink, 4) is None
