@@ -180,11 +180,13 @@ def _visual_sink(sim: Simulation, outputs: RunOutputs, render_options: Any) -> I
             writer = stack.enter_context(Mp4Writer(outputs.video, sim.scene.fps, renderer.size))
 
         def sink(fr: TraceFrame) -> None:
-            image = renderer.render(fr, history)
-            if writer is not None:
-                writer.append(image)
-            if snap_frame is not None and fr.frame == snap_frame and outputs.snapshot is not None:
-                write_png(outputs.snapshot, image)
+            snap = snap_frame is not None and fr.frame == snap_frame
+            if writer is not None or snap:  # a snapshot alone renders one frame, not the run
+                image = renderer.render(fr, history)
+                if writer is not None:
+                    writer.append(image)
+                if snap and outputs.snapshot is not None:
+                    write_png(outputs.snapshot, image)
             history.append(fr)
             if len(history) > keep:
                 del history[0]
