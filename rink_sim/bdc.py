@@ -452,6 +452,10 @@ def _assemble(tr: Tracking, game: ev.GameName, opt: ImportOptions,
     return scene, report
 
 
+START_MARGIN = 0.5
+"""Start positions are at least this far inside the boards [m] (more than a player's radius)."""
+
+
 def start_positions(real0: np.ndarray, rink: Rink, n_def: int) -> np.ndarray | None:
     """Where the simulated defence starts: where the recorded penalty killers were.
 
@@ -473,7 +477,8 @@ def start_positions(real0: np.ndarray, rink: Rink, n_def: int) -> np.ndarray | N
     cost = np.hypot(*(seen[:, None, :] - slots[None, :, :]).transpose(2, 0, 1))
     rows, cols = linear_sum_assignment(cost)
     slots[cols] = seen[rows]
-    return slots
+    # recorded detections may touch the boards; a skater's centre is at least a body radius in
+    return rink.clamp_inside(slots, START_MARGIN)
 
 
 def _id_order(pid: str) -> tuple[int, float]:

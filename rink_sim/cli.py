@@ -148,7 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=_nonneg_float("--snapshot"),
         default=None,
         metavar="T",
-        help="also write a PNG of time T seconds (renders/<scene>_tT.png)",
+        help="also write a PNG of time T seconds (<scene>_tT.png beside the video, or beside "
+        "the trace with --no-video)",
     )
     sp.add_argument(
         "--duration",
@@ -302,7 +303,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     scene = load_scene(args.scene)
     params = _params_from(args)
-    stem = scene.name
+    stem = scene.file_stem
     trace = _default_out(args.trace, DEFAULT_OUT / f"{stem}.trace.csv")
     video = None if args.no_video else _default_out(args.out, DEFAULT_OUT / f"{stem}.mp4")
     snapshot = None
@@ -343,7 +344,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     if args.width % 16 or not 320 <= args.width <= 3840:
         raise ConfigError(f"--width must be a multiple of 16 in [320, 3840], got {args.width}")
-    out = _default_out(args.out, DEFAULT_OUT / f"{scene.name}.compare.mp4")
+    out = _default_out(args.out, DEFAULT_OUT / f"{scene.file_stem}.compare.mp4")
     base = _params_from(argparse.Namespace(p=None, clamp_mode=None, solver=None))
     res = compare_scene(
         scene,

@@ -220,8 +220,14 @@ class Metrics:
 
 
 def _scene_for(tr: Trace) -> Scene:
+    """The run's scene, from the sidecar: its file; the built-in of that name only when the file
+    was a built-in scene (a reinstall moves those), never for a user's scene that happens to share
+    a built-in's name."""
     meta = (tr.meta or {}).get("scene") or {}
-    tried = [v for v in (meta.get("source_path"), meta.get("name")) if v]
+    source, name = meta.get("source_path"), meta.get("name")
+    builtin = bool(name) and (not source or (Path(source).parent.name == "scenes"
+                                             and Path(source).stem == name))
+    tried = [v for v in (source, name if builtin else None) if v]
     for ref in tried:
         try:
             return load_scene(ref)
@@ -260,7 +266,7 @@ def evaluate_trace(trace_path: str | Path, scene: Scene | None = None,
     prm = params if params is not None else _params_for(tr)
     fr = _frames(tr, scn)
     rink = scn.rink
-    geom = rink.density_geometry()
+    geom = rink.density_geometry(prm)
     grid = DensityGrid(rink.outline, prm, geom)
     lay = grid.layout
     pts = lay.points()

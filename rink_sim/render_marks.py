@@ -50,18 +50,23 @@ def tracks(fr: TraceFrame, history: Sequence[TraceFrame], seconds: float
 def draw_trail(d: ImageDraw.ImageDraw, px: np.ndarray, colour: st.RGB, width: int) -> None:
     """One player's trail (pixel points, oldest first) in three parts, older parts fainter."""
     ok = np.all(np.isfinite(px), axis=1)
-    if ok.sum() < 2:
+    if ok.sum() < 2 or not ok[-1]:  # no trail for a player absent now
         return
     n, chunks = len(px), 3
     for k in range(chunks):
         lo, hi = (k * (n - 1)) // chunks, ((k + 1) * (n - 1)) // chunks + 1
-        seg = px[lo:hi][ok[lo:hi]]
-        if len(seg) >= 2:
-            # opaque, pre-mixed with the ice: translucent segments would double up at joints
-            a = 0.25 + 0.5 * (k + 1) / chunks
-            tint = tuple(int(round(a * c + (1 - a) * i)) for c, i in
-                         zip(colour, st.ICE, strict=True))
-            d.line(seg.ravel().tolist(), fill=tint, width=width)
+        # opaque, pre-mixed with the ice: translucent segments would double up at joints
+        a = 0.25 + 0.5 * (k + 1) / chunks
+        tint = tuple(int(round(a * c + (1 - a) * i)) for c, i in
+                     zip(colour, st.ICE, strict=True))
+        run: list[float] = []
+        for j in range(lo, hi):  # one polyline per run of present samples: never across a gap
+            if ok[j]:
+                run.extend(px[j].tolist())
+            if (not ok[j] or j == hi - 1) and len(run) >= 4:
+                d.line(run, fill=tint, width=width)
+            if not ok[j]:
+                run = []
 
 
 def draw_arrow(d: ImageDraw.ImageDraw, a: np.ndarray, b: np.ndarray, radius: float, u: float,

@@ -38,6 +38,7 @@ from rink_sim.errors import ConfigError
 
 if TYPE_CHECKING:
     from controllers.geometry import DensityGeometry
+    from controllers.params import Params
 
 FOOT = 0.3048
 """One international foot in metres (exact)."""
@@ -256,15 +257,16 @@ class Rink:
             frames.append([(x_line, y0), (xb, y0), (xb, y1), (x_line, y1)])
         return np.array(frames, dtype=float)
 
-    def density_geometry(self) -> DensityGeometry:
-        """The paper's density constants mapped onto this rink (docs/ARCHITECTURE.md).
+    def density_geometry(self, params: Params | None = None) -> DensityGeometry:
+        """The density constants of ``params`` (the paper's by default) mapped onto this rink
+        (docs/ARCHITECTURE.md).
 
         ``q_r = G_r + s·(q_p − G_p)`` with ``s = (c_r − G_r.x) / (30 − 6)``; the identity on the
         paper rink.
         """
         from controllers.geometry import DensityGeometry
 
-        return DensityGeometry.mapped(self.goal_point, self.density_half_x)
+        return DensityGeometry.mapped(self.goal_point, self.density_half_x, params)
 
     def distance_to_boards(self, points: np.ndarray) -> np.ndarray:
         """Signed distance of ``points`` (N, 2) to the outline polygon: > 0 inside, < 0 outside."""

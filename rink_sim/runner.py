@@ -17,6 +17,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from controllers.params import Params
 from rink_sim import __version__
 from rink_sim.errors import ConfigError
@@ -134,10 +136,13 @@ def run_scene(
                 f"--snapshot {outputs.snapshot_t} s is outside the run [0, {t_max:.2f}] s"
             )
     start = time.perf_counter()
+    snapshot: dict[str, np.ndarray] = {}
     with contextlib.ExitStack() as stack:
         trace = stack.enter_context(TraceWriter(outputs.trace)) if outputs.trace else None
         sink = (
-            stack.enter_context(_visual_sink(sim, outputs, render_options)) if want_frames else None
+            stack.enter_context(_visual_sink(sim, outputs, render_options, snapshot))
+            if want_frames
+            else None
         )
         bar = stack.enter_context(Progress(sim.n_frames, f"{scene.name}", enabled=progress))
         for fr in sim:
@@ -147,17 +152,34 @@ def run_scene(
                 sink(fr)
             bar.update()
         stats = sim.stats.as_dict()
+    # the trace and the MP4 are complete; the sidecar and the snapshot come last, and a failure
+    # there removes what this run wrote, so no run ever leaves a partial set of outputs
+    try:
         if outputs.trace is not None:
             write_meta(meta_path_for(outputs.trace), run_meta(sim, stats))
+        if outputs.snapshot is not None and "image" in snapshot:
+            from rink_sim.video import write_png
+
+            write_png(outputs.snapshot, snapshot["image"])
+    except BaseException:
+        for path in (outputs.trace, outputs.video,
+                     meta_path_for(outputs.trace) if outputs.trace else None):
+            if path is not None:
+                with contextlib.suppress(OSError):
+                    Path(path).unlink()
+        raise
     wall = time.perf_counter() - start
     return RunResult(scene.name, sim.n_frames, (sim.n_frames - 1) / scene.fps, wall, outputs, stats)
 
 
 @contextlib.contextmanager
-def _visual_sink(sim: Simulation, outputs: RunOutputs, render_options: Any) -> Iterator[Any]:
-    """A callable taking each frame: renders it into the MP4 and/or the snapshot PNG."""
+def _visual_sink(
+    sim: Simulation, outputs: RunOutputs, render_options: Any, snapshot: dict[str, np.ndarray]
+) -> Iterator[Any]:
+    """A callable taking each frame: renders it into the MP4 and keeps the snapshot frame's
+    image in ``snapshot["image"]`` (written by the caller once the run has succeeded)."""
     from rink_sim.render import Renderer, RenderOptions
-    from rink_sim.video import Mp4Writer, write_png
+    from rink_sim.video import Mp4Writer
 
     opts = render_options if render_options is not None else RenderOptions()
     renderer = Renderer(
@@ -165,7 +187,7 @@ def _visual_sink(sim: Simulation, outputs: RunOutputs, render_options: Any) -> I
         opts,
         scene_name=sim.scene.name,
         p=sim.params.p,
-        geometry=sim.scene.rink.density_geometry(),
+        geometry=sim.scene.rink.density_geometry(sim.params),
         grid=sim.params.grid,
         cbf_d=sim.params.d,
     )
@@ -185,8 +207,8 @@ def _visual_sink(sim: Simulation, outputs: RunOutputs, render_options: Any) -> I
                 image = renderer.render(fr, history)
                 if writer is not None:
                     writer.append(image)
-                if snap and outputs.snapshot is not None:
-                    write_png(outputs.snapshot, image)
+                if snap:
+                    snapshot["image"] = image
             history.append(fr)
             if len(history) > keep:
                 del history[0]
@@ -228,7 +250,7 @@ def compare_scene(
         Simulation(scene, dataclasses.replace(base, p=float(p)), duration=duration, keep_phi=True)
         for p in ps
     ]
-    geometry = scene.rink.density_geometry()
+    geometry = scene.rink.density_geometry(base)
     renderers = [
         Renderer(
             scene.rink,

@@ -163,6 +163,14 @@ class Scene:
 
     # ------------------------------------------------------------------ properties
     @property
+    def file_stem(self) -> str:
+        """The scene name made safe as a file name (``renders/<file_stem>.mp4``): runs of
+        characters other than letters, digits, ``_``, ``.`` and ``-`` become ``-``; no leading
+        dots or dashes, so a name can never point into another folder."""
+        stem = re.sub(r"[^A-Za-z0-9_.-]+", "-", self.name).strip("-.")
+        return stem or "scene"
+
+    @property
     def n_frames(self) -> int:
         """Number of frames F."""
         return int(self.attackers.shape[0])

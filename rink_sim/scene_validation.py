@@ -12,6 +12,7 @@ from __future__ import annotations
 import difflib
 import json
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -271,6 +272,10 @@ def scene_fields(data: Any, source: str | None = None) -> dict[str, Any]:
             raise src.error(f"{tr.path}.id", f"duplicate player id (also {seen[pid]}.id)",
                             pid, "ids unique across attackers and defenders_real")
         seen[pid] = tr.path
+    for tr in att:  # the trace names the simulated defenders D1..Dn
+        if re.fullmatch(r"D\d+", str(tr.id)) and 1 <= int(str(tr.id)[1:]) <= n_def:
+            raise src.error(f"{tr.path}.id", "attacker id is the name of a simulated defender",
+                            str(tr.id), f"any id other than D1..D{n_def}, e.g. 'A{str(tr.id)[1:]}'")
     puck_tr = (_track(src, data["puck"], "puck", fps, n_frames, False) if "puck" in data else None)
     initial = None
     if "defenders_initial" in data:

@@ -23,7 +23,7 @@ import numpy as np
 
 from controllers.command import Command, Controller, State
 from controllers.params import Params
-from rink_sim.errors import ConfigError, SimulationError
+from rink_sim.errors import ConfigError, SceneError, SimulationError
 from rink_sim.frames import TraceFrame
 from rink_sim.scene import Scene
 from rink_sim.world import World, WorldParams
@@ -92,12 +92,17 @@ class Simulation:
         )
         self.keep_phi = keep_phi
         rink = scene.rink
-        self.controller = Controller(self.params, rink.outline, rink.density_geometry())
+        self.controller = Controller(self.params, rink.outline, rink.density_geometry(self.params))
         self.defender_ids = defender_ids(scene.n_defenders)
         self.stats = RunStats()
         self.observer = observer
         self.world = World(rink, scene.n_defenders, scene.attacker_ids, self.world_params)
-        self.world.set_defender_positions(scene.initial_defenders())
+        try:
+            self.world.set_defender_positions(scene.initial_defenders())
+        except ConfigError as e:
+            where = scene.source_path or f"scene {scene.name!r}"
+            field_ = "defenders_initial" if scene.defenders_initial is not None else "n_defenders"
+            raise SceneError(f"{where}: {field_}: {e}") from None
         self.world.set_attacker_positions(scene.attackers[0])
         self._started = False
         self.attacker_vel = np.nan_to_num(scene.attacker_velocities(), nan=0.0)
@@ -133,7 +138,9 @@ class Simulation:
         ids = scene.attacker_ids
         for k in range(self.n_frames):
             def_pos, def_vel = world.defender_state()
-            att_pos, att_vel = world.attacker_state()
+            att_pos, _ = world.attacker_state()
+            # attackers: the recorded track's smoothed velocity, the one the controller uses
+            att_vel = np.where(np.isfinite(att_pos), self.attacker_vel[k], np.nan)
             if not (np.all(np.isfinite(def_pos)) and np.all(np.isfinite(def_vel))):
                 raise SimulationError(f"frame {k}: non-finite defender state {def_pos.tolist()}")
             state = self.state_at(k, def_pos, att_pos)

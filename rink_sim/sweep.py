@@ -65,15 +65,17 @@ def _check_ps(ps: Sequence[float]) -> list[float]:
     for p in out:
         if not (math.isfinite(p) and p > 0):
             raise ConfigError(f"sweep: every p must be a finite number > 0, got {p}")
-    dup = sorted({p for p in out if out.count(p) > 1})
+    labels = [f"{p:g}" for p in out]  # the table and the file names show p like this
+    dup = sorted({lab for lab in labels if labels.count(lab) > 1})
     if dup:
-        raise ConfigError(f"sweep: p = {dup[0]:g} is given twice; give each value once")
+        raise ConfigError(f"sweep: p = {dup[0]} is given twice (values equal to 6 significant "
+                          "digits); give each value once")
     return out
 
 
 def trace_name(scene: Scene, p: float) -> str:
     """``finland_p0.5.trace.csv``: the per-p trace file name of a sweep."""
-    return f"{scene.name}_p{p:g}.trace.csv"
+    return f"{scene.file_stem}_p{p:g}.trace.csv"
 
 
 def _run_one(scene: Scene, params: Params, duration: float | None, trace: Path,
@@ -205,12 +207,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     base = _params_from(argparse.Namespace(p=None, clamp_mode=args.clamp_mode, solver=args.solver))
     folder = args.out if args.out is not None else DEFAULT_OUT
-    folder.mkdir(parents=True, exist_ok=True)
+    if args.out is None:
+        folder.mkdir(parents=True, exist_ok=True)  # only the default folder is created for you
     rows = sweep(scene, args.p, duration=args.duration, jobs=args.jobs, out=args.out, params=base)
     span = f"first {args.duration:g} s" if args.duration else f"{scene.duration:.1f} s"
     title = f"scene {scene.name} ({span}): metrics against p"
     print(format_sweep_table(rows, title))
-    for path in (write_sweep_csv(rows, folder / f"{scene.name}.sweep.csv"),
-                 plot_sweep(rows, folder / f"{scene.name}.sweep.png", title)):
+    for path in (write_sweep_csv(rows, folder / f"{scene.file_stem}.sweep.csv"),
+                 plot_sweep(rows, folder / f"{scene.file_stem}.sweep.png", title)):
         print(f"  wrote {path}")
     return 0

@@ -9,8 +9,11 @@ CSV, one row per player per control frame, with exactly the columns of :data:`CO
 ``player_id``
     the scene's attacker id, or ``D1`` … ``Dn`` for the simulated defenders.
 ``x, y, vx, vy``
-    the body's physical state at the control instant [m, m/s], rink coordinates (attacked goal
-    left).
+    the state at the control instant [m, m/s], rink coordinates (attacked goal left): for
+    defenders the pymunk body's position and velocity; for attackers the recorded position (where
+    their kinematic body is) and the recorded track's smoothed velocity
+    (``Scene.attacker_velocities``) — exactly what the controller was given, so every command can
+    be recomputed from the rows of its frame.
 ``has_puck``
     ``1`` for the attacker holding the puck in this frame, else ``0`` (defenders: always ``0``).
 ``cmd_vx, cmd_vy, nom_vx, nom_vy, cent_x, cent_y, passcut_target, cbf_h``
