@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from scene_fixtures import tiny_scene
 
 from rink_sim import atomic, cli
 from rink_sim.trace import read_trace
@@ -28,18 +29,8 @@ Setup = Callable[[Path, pytest.MonkeyPatch], list[str]]
 
 
 def good_scene() -> dict[str, Any]:
-    """A small valid scene file: paper rink, 10 fps, 6 frames, two attackers, A1 holds the puck."""
-    t = [k / 10 for k in range(6)]
-    return {
-        "format": "rink_sim.scene/1", "name": "tiny", "description": "two attackers",
-        "provenance": "hand-written for the bad-input tests", "rink": "paper", "fps": 10,
-        "n_frames": 6, "n_defenders": 4,
-        "attackers": [
-            {"id": "A1", "t": list(t), "x": [20.0 - k for k in range(6)], "y": [10.0] * 6},
-            {"id": "A2", "t": list(t), "x": [12.0] * 6, "y": [20.0 - 0.5 * k for k in range(6)]},
-        ],
-        "puck_holder": ["A1"] * 6,
-    }
+    """A small valid scene file (``scene_fixtures.tiny_scene``) that each row then breaks."""
+    return tiny_scene()
 
 
 def write(tmp: Path, text: str | bytes, name: str = "scene.json") -> Path:

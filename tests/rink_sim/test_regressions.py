@@ -8,6 +8,7 @@ import os
 
 import numpy as np
 import pytest
+from scene_fixtures import tiny_scene
 
 from controllers.command import Controller, State
 from controllers.params import Params
@@ -18,22 +19,6 @@ from rink_sim.scene import load_scene, scene_from_dict
 from rink_sim.simulation import Simulation
 from rink_sim.trace import read_trace
 from rink_sim.world import World
-
-
-def tiny_scene(**over):
-    t = [k / 10 for k in range(6)]
-    data = {
-        "format": "rink_sim.scene/1", "name": "tiny", "description": "two attackers",
-        "provenance": "hand-written for the regression tests", "rink": "paper", "fps": 10,
-        "n_frames": 6, "n_defenders": 4,
-        "attackers": [
-            {"id": "A1", "t": list(t), "x": [20.0 - k for k in range(6)], "y": [10.0] * 6},
-            {"id": "A2", "t": list(t), "x": [12.0] * 6, "y": [20.0 - 0.5 * k for k in range(6)]},
-        ],
-        "puck_holder": ["A1"] * 6,
-    }  # fmt: skip
-    data.update(over)
-    return data
 
 
 def test_trace_rows_reproduce_every_command(tmp_path):
