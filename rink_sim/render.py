@@ -19,6 +19,7 @@ costs about as much as all the rest of the drawing.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -177,6 +178,11 @@ class Renderer:
     def transform(self) -> PixelTransform:
         """The rink -> frame pixel transform (y up on screen)."""
         return self.layout.transform
+
+    def trail_history(self, fps: float) -> deque[TraceFrame]:
+        """An empty frame history that keeps just the frames the trails draw (``trail_seconds``
+        at ``fps``): append every rendered frame to it and pass it back as ``history``."""
+        return deque(maxlen=max(1, int(round(self.options.trail_seconds * fps))))
 
     def render(self, frame: TraceFrame, history: Sequence[TraceFrame] = ()) -> np.ndarray:
         """Draw ``frame``; ``history`` holds earlier frames (oldest first) for the trails.

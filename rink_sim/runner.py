@@ -194,8 +194,7 @@ def _visual_sink(
     snap_frame = (
         None if outputs.snapshot_t is None else int(round(outputs.snapshot_t * sim.scene.fps))
     )
-    history: list[TraceFrame] = []
-    keep = max(1, int(round(opts.trail_seconds * sim.scene.fps)))
+    history = renderer.trail_history(sim.scene.fps)
     with contextlib.ExitStack() as stack:
         writer = None
         if outputs.video is not None:
@@ -210,8 +209,6 @@ def _visual_sink(
                 if snap:
                     snapshot["image"] = image
             history.append(fr)
-            if len(history) > keep:
-                del history[0]
 
         yield sink
 
@@ -264,8 +261,7 @@ def compare_scene(
         for s in sims
     ]
     labels = [_p_label(float(p)) for p in ps]
-    keep = max(1, int(round(opts.trail_seconds * scene.fps)))
-    histories: list[list[TraceFrame]] = [[] for _ in sims]
+    histories = [r.trail_history(scene.fps) for r in renderers]
     n = sims[0].n_frames
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
@@ -276,8 +272,6 @@ def compare_scene(
             for r, fr, hist in zip(renderers, frames, histories, strict=True):
                 panels.append(r.render(fr, hist))
                 hist.append(fr)
-                if len(hist) > keep:
-                    del hist[0]
             image = stack_vertical(panels, labels)
             if writer is None:
                 size = (image.shape[1], image.shape[0])
