@@ -56,7 +56,7 @@ def atomic_path(path: str | os.PathLike[str], what: str = "output") -> Iterator[
     tmp = Path(tmp_name)
     try:
         yield tmp
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; publish as open() would
+        publish_permissions(tmp)
         os.replace(tmp, dest)
     except OSError as e:
         _unlink(tmp)
@@ -79,10 +79,12 @@ def atomic_open(
             raise OutputError(describe_os_error(Path(path), e)) from e
 
 
-def _umask() -> int:
+def publish_permissions(path: Path) -> None:
+    """Give a temporary file (mkstemp creates 0600) the permissions a plain ``open()`` would:
+    ``0666 & ~umask``. Outputs are meant to be shared (a web folder, a coach's laptop)."""
     mask = os.umask(0o022)
     os.umask(mask)
-    return mask
+    os.chmod(path, 0o666 & ~mask)
 
 
 def _unlink(p: Path) -> None:

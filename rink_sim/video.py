@@ -25,7 +25,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from rink_sim import render_style as st
-from rink_sim.atomic import atomic_path, check_output_path, describe_os_error
+from rink_sim.atomic import atomic_path, check_output_path, describe_os_error, publish_permissions
 from rink_sim.errors import ConfigError, OutputError
 
 MACRO_BLOCK = 16
@@ -155,7 +155,7 @@ class Mp4Writer:
             if self.frames_written == 0:
                 raise OutputError(f"{self._where}: no frames were written; the run produced "
                                   "nothing to encode")
-            _publishable(self._tmp)
+            publish_permissions(self._tmp)
             os.replace(self._tmp, self.path)
             self._tmp = None
         except OSError as e:
@@ -222,16 +222,6 @@ def stack_vertical(images: Sequence[np.ndarray], labels: Sequence[str]) -> np.nd
         panel[: im.shape[0], x : x + im.shape[1]] = im[..., :3]
         rows.append(panel)
     return np.ascontiguousarray(np.concatenate(rows, axis=0))
-
-
-def _publishable(path: Path) -> None:
-    """Give a temporary file (created 0600) the permissions a plain ``open()`` would: 0666 & ~umask.
-
-    Videos and snapshots are meant to be shared (a web folder, a coach's laptop).
-    """
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)
 
 
 def _round16(n: int) -> int:

@@ -78,7 +78,7 @@ def test_failed_mp4_finalise_leaves_no_sidecar(tmp_path, monkeypatch, capsys):
     def full(path):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(video, "_publishable", full)
+    monkeypatch.setattr(video, "publish_permissions", full)
     out, argv = _run_args(tmp_path, "--out", str(tmp_path / "out" / "r.mp4"))
     assert cli.main(argv) == 2
     assert sorted(p.name for p in out.iterdir()) == []
