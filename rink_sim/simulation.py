@@ -112,11 +112,19 @@ class Simulation:
     def frame_dt(self) -> float:
         return 1.0 / self.scene.fps
 
-    def state_at(self, k: int, def_pos: np.ndarray, att_pos: np.ndarray) -> State:
+    @staticmethod
+    def present_attackers(att_pos: np.ndarray) -> np.ndarray:
+        """Indices of the attackers present (finite rows of ``att_pos``), ascending."""
+        return np.flatnonzero(np.all(np.isfinite(att_pos), axis=1))
+
+    def state_at(
+        self, k: int, def_pos: np.ndarray, att_pos: np.ndarray, present: np.ndarray | None = None
+    ) -> State:
         """The controller's input at frame ``k``: the defenders, the attackers present (rows of
         ``att_pos`` that are finite) with their smoothed velocities, the puck holder's index among
         them (None when nobody, or an absent player, holds the puck)."""
-        present = np.flatnonzero(np.all(np.isfinite(att_pos), axis=1))
+        if present is None:
+            present = self.present_attackers(att_pos)
         holder = self.scene.puck_holder[k]
         holder_idx = None
         if holder is not None:
@@ -143,8 +151,8 @@ class Simulation:
             att_vel = np.where(np.isfinite(att_pos), self.attacker_vel[k], np.nan)
             if not (np.all(np.isfinite(def_pos)) and np.all(np.isfinite(def_vel))):
                 raise SimulationError(f"frame {k}: non-finite defender state {def_pos.tolist()}")
-            state = self.state_at(k, def_pos, att_pos)
-            present = np.flatnonzero(np.all(np.isfinite(att_pos), axis=1))
+            present = self.present_attackers(att_pos)
+            state = self.state_at(k, def_pos, att_pos, present)
             cmd = _full_targets(self.controller.command(state), present)
             targets = tuple(ids[t] if t >= 0 else None for t in cmd.target)
             self._count(cmd)
