@@ -22,29 +22,28 @@ few m/s), and when they cannot, the cheapest rows give way first.
 5. the paper's pass cut (10²) — a tactic, softer than every collision row;
 6. staying close to the defence's command (the quadratic cost).
 
-Solved with piqp through qpsolvers on scipy.sparse matrices. The previous frame's solution is
-passed as ``initvals`` when the problem has the same shape; piqp (an interior-point method)
-ignores it, qpsolvers documents that, and solvers that warm-start use it. What keeps the filter
-fast is the exact shortcut: when ``u_nom`` already satisfies every row (and the speed limit), it
-is the QP's unique optimum (cost 0) and no solver runs. A solver error, a missing or non-finite
-solution falls back to braking (``u = 0`` for every defender, which keeps every static and
-defender–defender barrier from decreasing) and is counted in :attr:`SafetyFilter.stats`.
+Solved with piqp's own API (``piqp.SparseSolver``, :mod:`controllers.safety_solve`, which says
+why the hot path does not go through qpsolvers; ``SafetyParams(solver="qpsolvers:piqp")`` does).
+piqp is an interior-point method and does not warm-start, so nothing is carried between frames.
+What keeps the filter fast is exact: when ``u_nom`` already satisfies every row (and the speed
+limit), it is the QP's unique optimum (cost 0) and no solver runs; only the connected groups of
+defenders holding a violated row enter the QP; the speed polygon's edges are added as needed. A
+solver error, a missing or non-finite solution falls back to braking (``u = 0`` for the
+defenders of the QP, which keeps every static and defender–defender barrier from decreasing) and
+is counted in :attr:`SafetyFilter.stats`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from controllers import safety_rows as sr
+from controllers import safety_solve as ss
 from controllers.cbf import _APOTHEM, _NORMALS
 from controllers.params import Params
-
-_PIQP: dict[str, Any] = {"eps_abs": 1e-9, "eps_rel": 1e-9}
 
 
 @dataclass(frozen=True)
@@ -62,7 +61,8 @@ class SafetyParams:
         weight_boards, weight_defenders, weight_attackers, weight_passcut: the exact-penalty
             weights of the slacks (module docstring); the goal frames share the boards' weight.
         slack_quadratic: ρ, the slacks' small quadratic weight (keeps the QP strictly convex).
-        solver: the qpsolvers solver name (default "piqp").
+        solver: ``"piqp"`` (default: piqp's own API) or ``"qpsolvers:NAME"`` (through
+            qpsolvers with its solver NAME, e.g. ``qpsolvers:piqp``).
         tol: a row counts as violated when it needs more slack than this [m/s].
     """
 
@@ -87,6 +87,10 @@ class SafetyParams:
             if isinstance(v, bool) or not isinstance(v, int | float) or not (
                     math.isfinite(v) and v > 0):
                 raise ValueError(f"SafetyParams.{name}: got {v!r}; allowed a finite number > 0")
+        if not isinstance(self.solver, str) or not (
+                self.solver == "piqp" or self.solver.startswith("qpsolvers:")):
+            raise ValueError(f"SafetyParams.solver: got {self.solver!r}; allowed 'piqp' "
+                             "or 'qpsolvers:NAME'")
         for name in ("margin_defenders", "margin_attackers", "margin_boards"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (
@@ -172,7 +176,7 @@ class SafetyFilter:
         self.segments = seg
         self.stats = SafetyStats()
         self._weights = self.safety.weights()
-        self._prev: np.ndarray | None = None
+        self._poly: dict[int, np.ndarray] = {}
         self._offsets = np.einsum("kj,kj->k", self.vertices, self.normals)
         sp_ = self.safety
         self._seg_clear = sp_.radius + sp_.post_radius + sp_.margin_boards
@@ -270,7 +274,6 @@ class SafetyFilter:
         u = un.copy()
         if um is None:
             self.stats.failures += 1
-            self._prev = None
             u[movers] = 0.0
             return SafetyResult(u, True, True, rows, rows.violation(u), movers)
         u[movers] = um
@@ -312,34 +315,37 @@ class SafetyFilter:
         return np.array([i for i in range(n) if root(i) in roots], dtype=np.intp)
 
     def _solve(self, un: np.ndarray, rows: sr.Rows, movers: np.ndarray) -> np.ndarray | None:
-        """The QP over the defenders ``movers`` (their rows only); the speed polygon's edges are
+        """The QP over the defenders ``movers`` (their rows only) by the solver of
+        ``SafetyParams.solver`` (:mod:`controllers.safety_solve`); the speed polygon's edges are
         added as they are needed (constraint generation): a solution of the QP with a subset of
-        edges that satisfies all 32 is the solution of the full QP. Returns u of the movers."""
-        vmax = self.params.vmax
-        cap = vmax * _APOTHEM
-        local = np.full(len(un), -1, dtype=np.intp)
-        local[movers] = np.arange(len(movers))
-        keep = (local[rows.i1] >= 0) | ((rows.i2 >= 0) & (local[np.maximum(rows.i2, 0)] >= 0))
-        sub = sr.Rows(local[rows.i1[keep]], np.where(rows.i2[keep] >= 0,
-                      local[np.maximum(rows.i2[keep], 0)], -1), rows.a1[keep], rows.a2[keep],
-                      rows.b[keep], rows.kind[keep])
+        edges that satisfies all 32 is the solution of the full QP. Returns u of the movers,
+        None when the solver failed."""
+        cap = self.params.vmax * _APOTHEM
         u0 = un[movers]
         edges = [self._initial_edges(u) for u in u0]
-        for _ in range(4):
-            z = self._solve_qp(u0, sub, edges)
+        for attempt in range(5):
+            if attempt == 4:
+                edges = [np.arange(len(_NORMALS))] * len(u0)
+            A, b, w = self.dense(rows, movers, edges)
+            z = self._call(A, b, w, u0.ravel())
             if z is None:
                 return None
-            u = z[:2 * len(u0)].reshape(-1, 2)
+            u = z.reshape(-1, 2)
             over = (u @ _NORMALS.T) > cap * (1.0 + 1e-9) + 1e-12
-            if not over.any():
+            if not over.any() or attempt == 4:
                 return u
             for i in np.flatnonzero(over.any(axis=1)).tolist():
                 add = np.flatnonzero(over[i])
                 edges[i] = np.union1d(edges[i], np.concatenate([add - 1, add, add + 1])
                                       % len(_NORMALS))
-        edges = [np.arange(len(_NORMALS))] * len(u0)
-        z = self._solve_qp(u0, sub, edges)
-        return None if z is None else z[:2 * len(u0)].reshape(-1, 2)
+        return None  # not reached
+
+    def _call(self, A: np.ndarray, b: np.ndarray, w: np.ndarray,
+              u0: np.ndarray) -> np.ndarray | None:
+        rho, mode = self.safety.slack_quadratic, self.safety.solver
+        if mode == "piqp":
+            return ss.solve_piqp(A, b, w, rho, u0)
+        return ss.solve_qpsolvers(A, b, w, rho, u0, mode.removeprefix("qpsolvers:"))
 
     def _initial_edges(self, u: np.ndarray) -> np.ndarray:
         """The polygon edges facing a fast nominal command (±2 edges around its direction)."""
@@ -348,40 +354,47 @@ class SafetyFilter:
         k = int(np.argmax(_NORMALS @ u))
         return np.arange(k - 2, k + 3) % len(_NORMALS)
 
-    def _solve_qp(self, un: np.ndarray, rows: sr.Rows,
-                  edges: list[np.ndarray]) -> np.ndarray | None:
-        """One qpsolvers + piqp call; None when the solver fails."""
-        from qpsolvers import solve_qp
+    def dense(self, rows: sr.Rows, movers: np.ndarray, edges: list[np.ndarray] | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The QP of the defenders ``movers`` as dense ``A u ≥ b`` over their stacked command,
+        with the slack weights ``w``: their CBF rows (the movers are whole components of the
+        defender–defender rows, so no row links a mover to another defender), then each mover's
+        polygon edges ``−N·uᵢ ≥ −vmax cos(π/32)`` (hard, ``w = inf``): ``edges[i]`` of the
+        i-th mover, all 32 when ``edges`` is None."""
+        m = len(movers)
+        local = np.full(self._n_max(rows, movers), -1, dtype=np.intp)
+        local[movers] = np.arange(m)
+        l1 = local[rows.i1]
+        keep = l1 >= 0
+        k = int(np.count_nonzero(keep))
+        poly = self._polygon(m)
+        if edges is not None:
+            poly = poly[np.concatenate([len(_NORMALS) * i + np.asarray(e, dtype=np.intp)
+                                        for i, e in enumerate(edges)])] if m else poly
+        A = np.zeros((k + len(poly), 2 * m))
+        r = np.arange(k)
+        c1 = 2 * l1[keep]
+        A[r, c1] = rows.a1[keep, 0]
+        A[r, c1 + 1] = rows.a1[keep, 1]
+        i2 = rows.i2[keep]
+        two = np.flatnonzero(i2 >= 0)
+        c2 = 2 * local[i2[two]]
+        A[two, c2] = rows.a2[keep][two, 0]
+        A[two, c2 + 1] = rows.a2[keep][two, 1]
+        A[k:] = poly
+        b = np.concatenate([rows.b[keep], np.full(len(poly), -self.params.vmax * _APOTHEM)])
+        w = np.concatenate([self._weights[rows.kind[keep]], np.full(len(poly), np.inf)])
+        return A, b, w
 
-        n, k = len(un), len(rows)
-        nv = 2 * n + k
-        vmax = self.params.vmax
-        diag = np.concatenate([np.ones(2 * n), np.full(k, self.safety.slack_quadratic)])
-        P = sp.csc_matrix((diag, np.arange(nv), np.arange(nv + 1)), shape=(nv, nv))
-        q = np.concatenate([-un.ravel(), self._weights[rows.kind]])
-        # soft rows: −a1·u_{i1} − a2·u_{i2} − s_k ≤ −b_k; then the chosen polygon edges
-        two = np.flatnonzero(rows.i2 >= 0)
-        ne = [len(e) for e in edges]
-        pr = k + np.repeat(np.arange(sum(ne)), 2)
-        pdef = np.repeat(np.arange(n), ne)
-        pe = np.concatenate(edges).astype(np.intp) if sum(ne) else np.zeros(0, dtype=np.intp)
-        rr = np.concatenate([np.repeat(np.arange(k), 2), np.repeat(two, 2), np.arange(k), pr])
-        cc = np.concatenate([(2 * rows.i1[:, None] + np.arange(2)).ravel(),
-                             (2 * rows.i2[two, None] + np.arange(2)).ravel(),
-                             2 * n + np.arange(k), (2 * pdef[:, None] + np.arange(2)).ravel()])
-        vv = np.concatenate([-rows.a1.ravel(), -rows.a2[two].ravel(), -np.ones(k),
-                             _NORMALS[pe].ravel()])
-        G = sp.csc_matrix((vv, (rr, cc)), shape=(k + len(pe), nv))
-        h = np.concatenate([-rows.b, np.full(len(pe), vmax * _APOTHEM)])
-        lb = np.concatenate([np.full(2 * n, -vmax), np.zeros(k)])
-        ub = np.concatenate([np.full(2 * n, vmax), np.full(k, np.inf)])
-        init = self._prev if self._prev is not None and len(self._prev) == nv else None
-        try:
-            z = solve_qp(P, q, G, h, lb=lb, ub=ub, solver=self.safety.solver, initvals=init,
-                         **(_PIQP if self.safety.solver == "piqp" else {}))
-        except Exception:  # any third-party failure -> the documented fallback
-            return None
-        if z is None or np.shape(z) != (nv,) or not np.all(np.isfinite(z)):
-            return None
-        self._prev = np.asarray(z, dtype=float)
-        return self._prev
+    @staticmethod
+    def _n_max(rows: sr.Rows, movers: np.ndarray) -> int:
+        return 1 + max(int(rows.i1.max(initial=-1)), int(rows.i2.max(initial=-1)),
+                       int(movers.max(initial=-1)))
+
+    def _polygon(self, m: int) -> np.ndarray:
+        """``−N`` block-diagonal for m defenders (32 m, 2 m), cached."""
+        got = self._poly.get(m)
+        if got is None:
+            got = -np.kron(np.eye(m), _NORMALS)
+            self._poly[m] = got
+        return got

@@ -28,6 +28,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Any
 
 import numpy as np
 
@@ -164,9 +165,11 @@ class _Observer:
     def __call__(self, world: World) -> None:
         self.step += 1
         self.steps += 1
-        self.check_state(*world.defender_state(), *world.attacker_state())
+        self.check_state(*world.defender_state(), *world.attacker_state(),
+                         impacts=physical_contacts(world))
 
-    def check_state(self, dp: np.ndarray, dv: np.ndarray, ap: np.ndarray, av: np.ndarray) -> None:
+    def check_state(self, dp: np.ndarray, dv: np.ndarray, ap: np.ndarray, av: np.ndarray,
+                    impacts: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         for a in (dp, dv, ap, av):
             self.hash.update(a.tobytes())
         present = np.all(np.isfinite(ap), axis=1)
@@ -203,7 +206,7 @@ class _Observer:
             self.fail(Check.OFF_ICE, f"{who} at {bodies[b].tolist()} is outside the "
                       f"{self.rink.preset.value!r} rink's outline; allowed: inside the boards")
         self.check_overlap(dp, ap)
-        self.contacts(dp, ap)
+        self.contacts(dp, ap, impacts)
 
     def check_overlap(self, dp: np.ndarray, ap: np.ndarray) -> None:
         n = len(dp)
@@ -253,6 +256,30 @@ class _Observer:
             i = int(np.argmax(speed))
             self.fail(Check.COMMAND_SPEED, f"|u| of D{i + 1} = {speed[i]:.9g} m/s; allowed: "
                       f"<= {lim.vmax:g} m/s + {lim.tol:g}")
+
+
+def physical_contacts(world: World) -> tuple[np.ndarray, np.ndarray]:
+    """The contacts the physics resolved in its last step, from its arbiters (pairs of shapes
+    the solver applied an impulse between): ``(defender–attacker (n, m), defender–defender
+    (n, n))`` bool matrices. A contact that the step's impulse already separated again is in
+    these and not in the positions the step ended with."""
+    dbodies, abodies = world.defender_bodies, world.attacker_bodies
+    index = {id(b): ("d", i) for i, b in enumerate(dbodies)}
+    index.update({id(b): ("a", j) for j, b in enumerate(abodies)})
+    da = np.zeros((len(dbodies), len(abodies)), dtype=bool)
+    dd = np.zeros((len(dbodies), len(dbodies)), dtype=bool)
+    for i, body in enumerate(dbodies):
+        def note(arb: Any, i: int = i) -> None:
+            if arb.total_impulse.length <= 0.0:
+                return
+            for other in arb.bodies:
+                kind, j = index.get(id(other), ("", -1))
+                if kind == "a":
+                    da[i, j] = True
+                elif kind == "d" and j != i:
+                    dd[i, j] = dd[j, i] = True
+        body.each_arbiter(note)
+    return da, dd
 
 
 FrameHook = Callable[[int, np.ndarray, np.ndarray, np.ndarray, Command], None]

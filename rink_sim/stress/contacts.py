@@ -12,7 +12,14 @@ after the last such touch (default ``vmax / a_max``: the time the force controll
 brake from full speed). Defender–defender and defender–boards contacts that involve a pushed
 defender are counted apart (``pushed``); the collision-aware controller's goal is zero of the
 others. Contacts already present when the case starts (the generated positions overlap) are the
-scene's, not the controller's: they are counted apart (``initial``).
+scene's, not the controller's: they are counted apart (``initial``), and while one lasts the
+contact solver pushes its defender out (up to 0.1 m per frame, more than any command moves it):
+such a defender is pushed too, like one an attacker touches.
+
+"Touches" is what the physics did, not only where the bodies ended: a contact the solver resolved
+with an impulse inside a physics step (its arbiters, ``impacts``) counts even when that impulse
+separated the bodies again by the end of the step — an attacker at 18 m/s hits and bounces a
+defender off within one 1/240 s step, and the positions after it show a gap of a few mm.
 """
 
 from __future__ import annotations
@@ -57,6 +64,7 @@ class ContactCounter:
         self.dt, self.window = dt, push_window
         self.counts = ContactCounts()
         self._pushed_for: np.ndarray | None = None  # seconds of push left per defender
+        self._initial: tuple[np.ndarray, np.ndarray] | None = None  # first-step contacts left
         self._prev: dict[str, np.ndarray] = {}
         self.step = 0
 
@@ -85,7 +93,11 @@ class ContactCounter:
         frames = np.hypot(diff[..., 0], diff[..., 1]).min(axis=1) - self.radius - self.post_radius
         return np.minimum(boards, frames)
 
-    def __call__(self, dp: np.ndarray, ap: np.ndarray) -> None:
+    def __call__(self, dp: np.ndarray, ap: np.ndarray,
+                 impacts: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """One physics step: positions ``dp`` (n, 2), ``ap`` (m, 2) (NaN rows: absent), and the
+        contacts the step resolved, ``impacts = (defender–attacker (n, m), defender–defender
+        (n, n))`` bool matrices (:func:`rink_sim.stress.check.physical_contacts`), or None."""
         self.step += 1
         n = len(dp)
         if self._pushed_for is None:
@@ -102,12 +114,22 @@ class ContactCounter:
         touch_s = gap < -CONTACT_TOL
         c = self.counts
         c.board_penetration = max(c.board_penetration, float(-gap.min(initial=0.0)))
+        hit_a, hit_d = touch_a, touch_d
+        if impacts is not None:
+            hit_a = touch_a | impacts[0][:, present]
+            hit_d = touch_d | impacts[1]
+        # the scene's own overlaps, while they last, push their defenders out
+        if self._initial is None:
+            self._initial = (touch_d.copy(), touch_s.copy())
+        init_d, init_s = self._initial
+        init_d &= touch_d
+        init_s &= touch_s
         # pushed: touched by an attacker, or by a pushed defender (to a fixed point)
         timer = np.maximum(self._pushed_for - self.dt, 0.0)
-        timer[touch_a.any(axis=1)] = self.window
+        timer[hit_a.any(axis=1) | init_d.any(axis=1) | init_s] = self.window
         pushed = timer > 0.0
         for _ in range(n):
-            grown = pushed | (touch_d & pushed[None, :]).any(axis=1)
+            grown = pushed | (hit_d & pushed[None, :]).any(axis=1)
             if np.array_equal(grown, pushed):
                 break
             timer[grown & ~pushed] = self.window

@@ -219,8 +219,32 @@ def test_boards_win_over_an_attacker():
     assert np.max(res.slack[kinds == Kind.ATTACKERS]) > 0.1
 
 
-@pytest.mark.parametrize("mode", ["raise", "none", "nan"])
-def test_solver_failure_brakes_and_is_counted(monkeypatch, mode):
+class _BrokenPiqp:
+    """A stand-in for piqp.SparseSolver that fails as ``mode`` says."""
+
+    mode = "raise"
+
+    def __init__(self):
+        import types
+
+        self.settings = types.SimpleNamespace()
+        self.result = types.SimpleNamespace(x=None)
+
+    def setup(self, *a):
+        if self.mode == "raise":
+            raise RuntimeError("solver crashed")
+        self.result.x = np.full(a[0].shape[0], np.nan)
+
+    def solve(self):
+        import piqp
+
+        return piqp.PIQP_MAX_ITER_REACHED if self.mode == "status" else piqp.PIQP_SOLVED
+
+
+@pytest.mark.parametrize("mode", ["raise", "none", "nan", "status"])
+@pytest.mark.parametrize("solver", ["piqp", "qpsolvers:piqp"])
+def test_solver_failure_brakes_and_is_counted(monkeypatch, mode, solver):
+    import piqp
     import qpsolvers
 
     def broken(*a, **k):
@@ -229,7 +253,9 @@ def test_solver_failure_brakes_and_is_counted(monkeypatch, mode):
         return None if mode == "none" else np.full(len(a[1]), np.nan)
 
     monkeypatch.setattr(qpsolvers, "solve_qp", broken)
-    f = make()
+    monkeypatch.setattr(_BrokenPiqp, "mode", "raise" if mode == "none" else mode)
+    monkeypatch.setattr(piqp, "SparseSolver", _BrokenPiqp)
+    f = make(solver=solver)
     x = np.array([[5.0, 5.0], [5.6, 5.0], [30.0, 15.0]])
     un = np.array([[1.0, 0.0], [-1.0, 0.0], [2.0, 0.0]])
     res = f.filter(x, np.zeros((0, 2)), np.zeros((0, 2)), None, un)

@@ -1,0 +1,107 @@
+"""The safety QP's solvers (:mod:`controllers.safety`): piqp's own API in the hot path, qpsolvers
+as the documented alternative path, and the KKT residual that certifies a solution.
+
+The QP over the stacked command ``u ∈ R^p`` (p = 2 × the defenders in the QP) of rows
+``A u ≥ b`` (K rows; soft rows with an exact-penalty slack of weight ``w_k`` and quadratic weight
+ρ, hard rows with ``w_k = inf``: the speed polygon's edges):
+
+    min_{u, s ≥ 0}  ½‖u − u_nom‖² + Σ_soft (w_k s_k + ½ ρ s_k²)   s.t.  A u + s ≥ b
+
+Eliminating the slacks (``s_k = max(0, r_k)``, ``r_k = b_k − a_k·u``) leaves a strictly convex
+piecewise quadratic in u. Its KKT conditions are: ``u = u_nom + Σ_k λ_k a_k`` with, per row,
+``r_k < 0 ⇒ λ_k = 0``, ``r_k = 0 ⇒ 0 ≤ λ_k ≤ w_k`` and (soft rows) ``r_k > 0 ⇒ λ_k = w_k + ρ r_k``;
+hard rows never have ``r_k > 0``. They are necessary and sufficient (:func:`kkt_residual`).
+
+Why the hot path calls piqp directly: qpsolvers converts and checks the matrices on every call
+(0.4–0.6 ms of the 1.5 ms a pile-up frame cost) and its piqp interface does not warm-start, so it
+bought nothing here; :func:`solve_piqp` hands scipy.sparse CSC matrices built once per frame
+straight to ``piqp.SparseSolver``. ``SafetyParams(solver="qpsolvers:piqp")`` (or any other
+solver qpsolvers knows) keeps the qpsolvers path.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+
+def kkt_residual(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
+                 u: np.ndarray) -> float:
+    """The largest violation of the KKT conditions at ``u`` (0 at the optimum): every multiplier
+    is recovered from the rows' residuals, ``λ = w + ρ r`` where ``r > 0``, and those of the rows
+    at ``r = 0`` by least squares; the result is the worst of the stationarity error, a hard row's
+    violation, and a multiplier outside ``[0, w]`` on a row at its bound."""
+    r = b - A @ u
+    scale = 1.0 + float(np.max(np.abs(b), initial=0.0))
+    at = np.abs(r) <= 1e-7 * scale
+    over = (r > 0) & ~at
+    if np.any(over & ~np.isfinite(w)):
+        return float(np.max(r[over & ~np.isfinite(w)]))
+    lam = np.zeros(len(b))
+    lam[over] = w[over] + rho * r[over]
+    rest = u - un - A[over].T @ lam[over]
+    if np.any(at):
+        lam[at] = np.linalg.lstsq(A[at].T, rest, rcond=None)[0]
+    stat = float(np.max(np.abs(rest - A[at].T @ lam[at]), initial=0.0))
+    wa = w[at]
+    bound = float(np.max(np.concatenate([-lam[at], lam[at] - wa]), initial=0.0))
+    return max(stat, bound)
+
+
+def slack_form(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray
+               ) -> tuple[sp.csc_matrix, np.ndarray, sp.csc_matrix, np.ndarray, np.ndarray,
+                          np.ndarray]:
+    """The QP with explicit slacks ``z = (u, s)`` as ``min ½ zᵀPz + cᵀz, G z ≤ h,
+    x_l ≤ z ≤ x_u`` (CSC P and G built from their index arrays): one slack per soft row."""
+    soft = np.flatnonzero(np.isfinite(w))
+    p, k = len(un), len(soft)
+    nv = p + k
+    P = sp.csc_matrix((np.concatenate([np.ones(p), np.full(k, rho)]), np.arange(nv),
+                       np.arange(nv + 1)), shape=(nv, nv))
+    c = np.concatenate([-un, w[soft]])
+    col, row = np.nonzero(A.T)  # column-major nonzeros of A
+    counts = np.bincount(col, minlength=p)
+    indptr = np.concatenate([[0], np.cumsum(counts), counts.sum() + np.arange(1, k + 1)])
+    G = sp.csc_matrix((np.concatenate([-A[row, col], -np.ones(k)]),
+                       np.concatenate([row, soft]), indptr), shape=(len(b), nv))
+    xl = np.concatenate([np.full(p, -np.inf), np.zeros(k)])
+    xu = np.full(nv, np.inf)
+    return P, c, G, -b, xl, xu
+
+
+def solve_piqp(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
+               eps: float = 1e-9) -> np.ndarray | None:
+    """The QP by piqp's own SparseSolver (setup + solve, no conversion layer); None on failure."""
+    import piqp
+
+    P, c, G, h, xl, xu = slack_form(A, b, w, rho, un)
+    try:
+        s = piqp.SparseSolver()
+        s.settings.eps_abs = eps
+        s.settings.eps_rel = eps
+        s.setup(P, c, None, None, G, None, h, xl, xu)
+        status = s.solve()
+    except Exception:  # any third-party failure -> the caller's documented fallback
+        return None
+    if status != piqp.PIQP_SOLVED:
+        return None
+    z = np.asarray(s.result.x, dtype=float)
+    return z[:len(un)].copy() if np.all(np.isfinite(z)) else None
+
+
+def solve_qpsolvers(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
+                    solver: str = "piqp") -> np.ndarray | None:
+    """The QP through qpsolvers (any solver it knows; the alternative path); None on failure."""
+    from qpsolvers import solve_qp
+
+    P, c, G, h, xl, xu = slack_form(A, b, w, rho, un)
+    opts: dict[str, Any] = {"eps_abs": 1e-9, "eps_rel": 1e-9} if solver == "piqp" else {}
+    try:
+        z = solve_qp(P, c, G, h, lb=xl, ub=xu, solver=solver, **opts)
+    except Exception:  # any third-party failure -> the caller's documented fallback
+        return None
+    if z is None or np.shape(z) != (P.shape[0],) or not np.all(np.isfinite(z)):
+        return None
+    return np.asarray(z[:len(un)], dtype=float)
