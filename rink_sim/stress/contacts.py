@@ -9,7 +9,8 @@ Recorded attackers are kinematic: no command of a defender can stop one that wal
 defender shoved by one keeps the push's velocity for a while. A defender is **pushed** from a
 step where it touches an attacker, or touches a pushed defender, until ``push_window`` seconds
 after the last such touch (default ``vmax / a_max``: the time the force controller needs to
-brake from full speed). Defender–defender and defender–boards contacts that involve a pushed
+brake from full speed); one already pushed that touches a pushed defender is pushed at least as
+long as that one. Defender–defender and defender–boards contacts that involve a pushed
 defender are counted apart (``pushed``); the collision-aware controller's goal is zero of the
 others. Contacts already present when the case starts (the generated positions overlap) are the
 scene's, not the controller's: they are counted apart (``initial``), and while one lasts the
@@ -124,16 +125,23 @@ class ContactCounter:
         init_d, init_s = self._initial
         init_d &= touch_d
         init_s &= touch_s
-        # pushed: touched by an attacker, or by a pushed defender (to a fixed point)
-        timer = np.maximum(self._pushed_for - self.dt, 0.0)
+        # pushed: touched by an attacker, or by a pushed defender (to a fixed point); a defender
+        # newly touched by a pushed one is pushed for the whole window, one already pushed for at
+        # least as long as the pushed defender touching it (so two defenders resting against each
+        # other do not keep each other pushed for ever)
+        timer = self._pushed_for - self.dt
+        timer[timer < 1e-9 * self.dt] = 0.0  # a window of k steps ends after k steps exactly
         timer[hit_a.any(axis=1) | init_d.any(axis=1) | init_s] = self.window
-        pushed = timer > 0.0
-        for _ in range(n):
-            grown = pushed | (hit_d & pushed[None, :]).any(axis=1)
-            if np.array_equal(grown, pushed):
+        for _ in range(n + 1):
+            pushed = timer > 0.0
+            link = hit_d & pushed[None, :]
+            grown = np.maximum(timer, np.where(link, timer[None, :], 0.0).max(axis=1,
+                                                                                 initial=0.0))
+            grown[link.any(axis=1) & ~pushed] = self.window
+            if np.array_equal(grown, timer):
                 break
-            timer[grown & ~pushed] = self.window
-            pushed = grown
+            timer = grown
+        pushed = timer > 0.0
         self._pushed_for = timer
         full_a = np.zeros((n, len(ap)), dtype=bool)
         full_a[:, present] = touch_a

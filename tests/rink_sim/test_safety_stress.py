@@ -68,6 +68,66 @@ def test_contacts_after_an_attackers_push_count_as_pushed_for_the_window():
     assert c.counts.defenders == 1  # no longer pushed: a real defender-defender contact
 
 
+def impacts(n: int, m: int, da=(), dd=()) -> tuple[np.ndarray, np.ndarray]:
+    a, d = np.zeros((n, m), dtype=bool), np.zeros((n, n), dtype=bool)
+    for i, j in da:
+        a[i, j] = True
+    for i, j in dd:
+        d[i, j] = d[j, i] = True
+    return a, d
+
+
+def test_a_physical_push_that_left_no_overlap_still_counts():
+    """An attacker's impulse inside a step (an arbiter) with the bodies apart again at its end:
+    the defender is pushed, and its board contact right after is a pushed one."""
+    att = np.array([[25.0, 15.0]])
+    c = counter(window=10 * DT)
+    c(np.array([[2.0, 15.0]]), att, impacts(1, 1))
+    c(np.array([[2.0, 15.0]]), att, impacts(1, 1, da=[(0, 0)]))  # 23 m apart: only the arbiter
+    c(np.array([[0.35, 15.0]]), att, impacts(1, 1))
+    assert (c.counts.boards, c.counts.pushed) == (0, 1)
+    plain = counter(window=10 * DT)  # the same positions without the arbiter: a free contact
+    for dp in ([[2.0, 15.0]], [[2.0, 15.0]], [[0.35, 15.0]]):
+        plain(np.array(dp), att, impacts(1, 1))
+    assert (plain.counts.boards, plain.counts.pushed) == (1, 0)
+
+
+def test_a_defender_in_the_scenes_own_overlap_is_pushed_while_it_lasts():
+    """D0 starts 5 cm into the end boards: the solver pushes it out; its contact with D1 then is
+    a pushed one. Once the overlap is gone and the window has passed, contacts count again."""
+    c = counter(window=4 * DT)
+    c(np.array([[0.35, 15.0], [1.2, 15.0]]), NO_ATT)  # D0 in the boards from the start
+    c(np.array([[0.37, 15.0], [1.2, 15.0]]), NO_ATT)  # still in: pushed
+    c(np.array([[0.45, 15.0], [1.2, 15.0]]), NO_ATT)  # out, touching D1: a pushed contact
+    assert (c.counts.initial, c.counts.pushed, c.counts.defenders) == (1, 1, 0)
+    for _ in range(6):
+        c(np.array([[0.45, 15.0], [3.0, 15.0]]), NO_ATT)
+    c(np.array([[0.45, 15.0], [1.2, 15.0]]), NO_ATT)
+    assert c.counts.defenders == 1
+
+
+def test_a_push_renews_the_window_of_a_defender_already_pushed_and_ends():
+    """D1, pushed long ago (1 step left), is touched by D0 just pushed by an attacker: D1's window
+    starts again. Two defenders resting against each other do not keep each other pushed."""
+    att = np.array([[10.0, 15.0]])
+    far = np.array([[40.0, 25.0]])
+    c = counter(window=5 * DT)
+    c(np.array([[20.0, 15.0], [30.0, 15.0]]), far)
+    c(np.array([[20.0, 15.0], [30.0, 15.0]]), np.array([[30.0, 15.7]]))  # D1 pushed
+    for _ in range(4):
+        c(np.array([[20.0, 15.0], [30.0, 15.0]]), far)
+    assert c._pushed_for[1] == pytest.approx(DT)
+    c(np.array([[20.0, 15.0], [30.0, 15.0]]), att, impacts(2, 1, da=[(0, 0)], dd=[(0, 1)]))
+    assert c._pushed_for[1] == pytest.approx(5 * DT)  # renewed by the touch of pushed D0
+    rest = np.array([[20.0, 15.0], [20.79, 15.0]])
+    for _ in range(5):
+        c(rest, far)
+    assert not np.any(c._pushed_for > 0)  # resting together, both windows ran out
+    c(np.array([[20.0, 15.0], [22.0, 15.0]]), far)
+    c(np.array([[20.0, 15.0], [20.7, 15.0]]), far)
+    assert c.counts.defenders == 1
+
+
 @pytest.mark.parametrize("name", ["paper", "static", "shadow"])
 def test_any_defence_runs_behind_the_safety_qp(name):
     scene = scene_from_dict(tiny_scene())
