@@ -78,6 +78,7 @@ class SafetyParams:
     weight_passcut: float = 1e2
     slack_quadratic: float = 1.0
     solver: str = "piqp"
+    warm_start: bool = True
     tol: float = 1e-6
 
     def __post_init__(self) -> None:
@@ -116,6 +117,7 @@ class SafetyStats:
     frames: int = 0
     solves: int = 0
     failures: int = 0
+    active_set: int = 0
     slack_max: list[float] = field(default_factory=lambda: [0.0] * len(sr.Kind))
     slack_rows: list[int] = field(default_factory=lambda: [0] * len(sr.Kind))
 
@@ -177,6 +179,7 @@ class SafetyFilter:
         self.stats = SafetyStats()
         self._weights = self.safety.weights()
         self._poly: dict[int, np.ndarray] = {}
+        self._warm: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         self._offsets = np.einsum("kj,kj->k", self.vertices, self.normals)
         sp_ = self.safety
         self._seg_clear = sp_.radius + sp_.post_radius + sp_.margin_boards
@@ -260,7 +263,7 @@ class SafetyFilter:
         fast = np.hypot(un[:, 0], un[:, 1]) > vmax * (1.0 + 1e-12)
         none = np.zeros(0, dtype=np.intp)
         if not force_qp and not np.any(fast) and self.already_safe(x, att, vel, un):
-            pi, _, pa, _, pb, _ = sr.passcut_rows(x, att, vel, tgt, holder, self.params.d,
+            pi, _, pa, _, pb, _, _ = sr.passcut_rows(x, att, vel, tgt, holder, self.params.d,
                                                   self.params.alpha_gain)
             if not (pb - (pa[:, 0] * un[pi, 0] + pa[:, 1] * un[pi, 1]) > self.safety.tol).any():
                 return SafetyResult(un, False, False, None, np.zeros(0), none)
@@ -315,18 +318,39 @@ class SafetyFilter:
         return np.array([i for i in range(n) if root(i) in roots], dtype=np.intp)
 
     def _solve(self, un: np.ndarray, rows: sr.Rows, movers: np.ndarray) -> np.ndarray | None:
-        """The QP over the defenders ``movers`` (their rows only) by the solver of
-        ``SafetyParams.solver`` (:mod:`controllers.safety_solve`); the speed polygon's edges are
-        added as they are needed (constraint generation): a solution of the QP with a subset of
-        edges that satisfies all 32 is the solution of the full QP. Returns u of the movers,
-        None when the solver failed."""
+        """The QP over the defenders ``movers`` (their rows only). First the active-set solve
+        started from the previous frame's active rows (:func:`controllers.safety_solve.
+        active_set`, certified by the KKT conditions); when it does not converge, the solver of
+        ``SafetyParams.solver`` with the speed polygon's edges added as they are needed
+        (constraint generation: a solution of the QP with a subset of edges that satisfies all 32
+        is the solution of the full QP). Returns u of the movers, None when the solver failed."""
+        A, b, w, keys = self.dense(rows, movers)
+        u0 = un[movers].ravel()
+        rho = self.safety.slack_quadratic
+        if self.safety.warm_start:
+            prev_e, prev_v = self._warm
+            got = ss.active_set(A, b, w, rho, u0, np.isin(keys, prev_e), np.isin(keys, prev_v))
+            if got is not None:
+                u, E, V = got
+                self._warm = (keys[E], keys[V])
+                self.stats.active_set += 1
+                return u.reshape(-1, 2)
+        z = self._generated(un, rows, movers)
+        if z is not None and self.safety.warm_start:
+            r = b - A @ z.ravel()
+            at = np.abs(r) <= 1e-7 * (1.0 + float(np.max(np.abs(b), initial=0.0)))
+            self._warm = (keys[at], keys[(r > 0) & ~at & np.isfinite(w)])
+        return z
+
+    def _generated(self, un: np.ndarray, rows: sr.Rows, movers: np.ndarray
+                   ) -> np.ndarray | None:
         cap = self.params.vmax * _APOTHEM
         u0 = un[movers]
         edges = [self._initial_edges(u) for u in u0]
         for attempt in range(5):
             if attempt == 4:
                 edges = [np.arange(len(_NORMALS))] * len(u0)
-            A, b, w = self.dense(rows, movers, edges)
+            A, b, w, _ = self.dense(rows, movers, edges)
             z = self._call(A, b, w, u0.ravel())
             if z is None:
                 return None
@@ -355,7 +379,7 @@ class SafetyFilter:
         return np.arange(k - 2, k + 3) % len(_NORMALS)
 
     def dense(self, rows: sr.Rows, movers: np.ndarray, edges: list[np.ndarray] | None = None
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The QP of the defenders ``movers`` as dense ``A u ≥ b`` over their stacked command,
         with the slack weights ``w``: their CBF rows (the movers are whole components of the
         defender–defender rows, so no row links a mover to another defender), then each mover's
@@ -368,9 +392,10 @@ class SafetyFilter:
         keep = l1 >= 0
         k = int(np.count_nonzero(keep))
         poly = self._polygon(m)
-        if edges is not None:
-            poly = poly[np.concatenate([len(_NORMALS) * i + np.asarray(e, dtype=np.intp)
-                                        for i, e in enumerate(edges)])] if m else poly
+        ne = len(_NORMALS)
+        pick = np.arange(ne * m) if edges is None or m == 0 else np.concatenate(
+            [ne * i + np.asarray(e, dtype=np.intp) for i, e in enumerate(edges)])
+        poly = poly[pick]
         A = np.zeros((k + len(poly), 2 * m))
         r = np.arange(k)
         c1 = 2 * l1[keep]
@@ -384,7 +409,8 @@ class SafetyFilter:
         A[k:] = poly
         b = np.concatenate([rows.b[keep], np.full(len(poly), -self.params.vmax * _APOTHEM)])
         w = np.concatenate([self._weights[rows.kind[keep]], np.full(len(poly), np.inf)])
-        return A, b, w
+        keys = np.concatenate([rows.keys()[keep], -1 - (ne * movers[pick // ne] + pick % ne)])
+        return A, b, w, keys
 
     @staticmethod
     def _n_max(rows: sr.Rows, movers: np.ndarray) -> int:

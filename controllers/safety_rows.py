@@ -52,7 +52,8 @@ class Kind(IntEnum):
 @dataclass(frozen=True, eq=False)
 class Rows:
     """k rows ``a1·u_{i1} + a2·u_{i2} ≥ b``: ``i1``, ``i2`` (k,) ints (``i2 = −1``: none),
-    ``a1``, ``a2`` (k, 2), ``b`` (k,), ``kind`` (k,) :class:`Kind` values."""
+    ``a1``, ``a2`` (k, 2), ``b`` (k,), ``kind`` (k,) :class:`Kind` values, ``tag`` (k,) what the
+    row is about besides its defenders (the board edge, the segment, the attacker; −1 none)."""
 
     i1: np.ndarray
     i2: np.ndarray
@@ -60,6 +61,13 @@ class Rows:
     a2: np.ndarray
     b: np.ndarray
     kind: np.ndarray
+    tag: np.ndarray
+
+    def keys(self) -> np.ndarray:
+        """(k,) int64 identity of each row (kind, defenders, tag), the same for the same
+        constraint in another frame."""
+        return ((self.kind.astype(np.int64) * 1024 + self.i1) * 1024 + self.i2 + 1) * 65536 \
+            + self.tag + 1
 
     def __len__(self) -> int:
         return len(self.b)
@@ -80,17 +88,20 @@ class Rows:
 def _pack(parts: list[tuple[np.ndarray, ...]]) -> Rows:
     if not parts:
         z2, zi = np.zeros((0, 2)), np.zeros(0, dtype=np.intp)
-        return Rows(zi, zi.copy(), z2, z2.copy(), np.zeros(0), zi.copy())
-    cols = [np.concatenate([p[c] for p in parts]) for c in range(6)]
-    i1, i2, a1, a2, b, kind = cols
-    return Rows(i1.astype(np.intp), i2.astype(np.intp), a1, a2, b, kind.astype(np.intp))
+        return Rows(zi, zi.copy(), z2, z2.copy(), np.zeros(0), zi.copy(), zi.copy())
+    cols = [np.concatenate([p[c] for p in parts]) for c in range(7)]
+    i1, i2, a1, a2, b, kind, tag = cols
+    return Rows(i1.astype(np.intp), i2.astype(np.intp), a1, a2, b, kind.astype(np.intp),
+                tag.astype(np.intp))
 
 
 def _single(i: np.ndarray, a: np.ndarray, b: np.ndarray, kind: Kind,
-            reach: float) -> tuple[np.ndarray, ...]:
+            reach: float, tag: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
     keep = b > -reach
     k = int(np.count_nonzero(keep))
-    return (i[keep], np.full(k, -1), a[keep], np.zeros((k, 2)), b[keep], np.full(k, int(kind)))
+    t = np.full(k, -1) if tag is None else tag[keep]
+    return (i[keep], np.full(k, -1), a[keep], np.zeros((k, 2)), b[keep], np.full(k, int(kind)),
+            t)
 
 
 def _unit(diff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -118,7 +129,7 @@ def board_rows(x: np.ndarray, vertices: np.ndarray, normals: np.ndarray, clearan
     b = -alpha * (s - clearance)
     i, k = np.nonzero(b > -vmax)
     return (i, np.full(len(i), -1), normals[k], np.zeros((len(i), 2)), b[i, k],
-            np.full(len(i), int(Kind.BOARDS)))
+            np.full(len(i), int(Kind.BOARDS)), k)
 
 
 def segment_rows(x: np.ndarray, segments: np.ndarray, clearance: float, alpha: float,
@@ -143,7 +154,7 @@ def segment_rows(x: np.ndarray, segments: np.ndarray, clearance: float, alpha: f
     norm = 2.0 * np.maximum(dist, 1e-12)
     b = -alpha * h / norm
     i = np.repeat(near, len(segments))
-    return _single(i, e, b, Kind.SEGMENTS, vmax)
+    return _single(i, e, b, Kind.SEGMENTS, vmax, np.tile(np.arange(len(segments)), len(near)))
 
 
 def defender_rows(x: np.ndarray, gap: float, alpha: float,
@@ -157,7 +168,7 @@ def defender_rows(x: np.ndarray, gap: float, alpha: float,
     keep = b > -root2 * vmax
     k = int(np.count_nonzero(keep))
     a = e[keep] / root2
-    return (i[keep], j[keep], a, -a, b[keep], np.full(k, int(Kind.DEFENDERS)))
+    return (i[keep], j[keep], a, -a, b[keep], np.full(k, int(Kind.DEFENDERS)), np.full(k, -1))
 
 
 def attacker_rows(x: np.ndarray, att: np.ndarray, vel: np.ndarray, gap: float, alpha: float,
@@ -168,7 +179,7 @@ def attacker_rows(x: np.ndarray, att: np.ndarray, vel: np.ndarray, gap: float, a
     e, dist = _unit(x[i] - att[j])
     h = dist * dist - gap * gap
     b = -alpha * h / (2.0 * np.maximum(dist, 1e-12)) + np.einsum("kj,kj->k", e, vel[j])
-    return _single(i, e, b, Kind.ATTACKERS, vmax)
+    return _single(i, e, b, Kind.ATTACKERS, vmax, j)
 
 
 def passcut_rows(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray,
@@ -190,7 +201,8 @@ def passcut_rows(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.nda
                 bb.append(bh)
     k = len(ii)
     return (np.array(ii, dtype=np.intp), np.full(k, -1), np.array(aa, dtype=float).reshape(k, 2),
-            np.zeros((k, 2)), np.array(bb, dtype=float), np.full(k, int(Kind.PASSCUT)))
+            np.zeros((k, 2)), np.array(bb, dtype=float), np.full(k, int(Kind.PASSCUT)),
+            np.array([int(target[i]) for i in ii], dtype=np.intp))
 
 
 def all_rows(parts: list[tuple[np.ndarray, ...]]) -> Rows:

@@ -50,6 +50,93 @@ def kkt_residual(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np
     return max(stat, bound)
 
 
+def independent(A: np.ndarray, order: np.ndarray, tol: float = 1e-8) -> np.ndarray:
+    """The rows ``order`` of A, in that priority order, each kept when its distance to the span
+    of the rows kept before it exceeds ``tol`` times its norm (Gram–Schmidt; at most p rows)."""
+    p = A.shape[1]
+    basis = np.zeros((0, p))
+    kept: list[int] = []
+    for j in order.tolist():
+        a = A[j]
+        res = a - basis.T @ (basis @ a)
+        nr = float(np.sqrt(res @ res))
+        if nr > tol * max(1.0, float(np.sqrt(a @ a))):
+            basis = np.vstack([basis, res / nr])
+            kept.append(j)
+            if len(kept) == p:
+                break
+    return np.array(kept, dtype=np.intp)
+
+
+def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
+               E0: np.ndarray, V0: np.ndarray, max_iter: int = 6, tol: float = 1e-9
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The QP's solution by primal–dual active-set iterations from the guess ``E0`` (rows at
+    ``r = 0``) and ``V0`` (soft rows violated), bool (K,) masks, typically the previous frame's:
+    ``(u, E, V)`` once every KKT condition of the module docstring holds within ``tol`` (then u
+    *is* the optimum), None when ``max_iter`` iterations did not get there.
+
+    Each iteration solves the equality-constrained problem of the guess in closed form, then
+    moves out of E the rows with a negative multiplier, from E to V the soft rows whose
+    multiplier exceeds their weight, back to E the V rows now satisfied, and into E the other
+    violated rows; E is cut to independent rows, those kept from before first."""
+    p, K = len(un), len(b)
+    soft = np.isfinite(w)
+    V = V0 & soft
+    Em = np.zeros(K, dtype=bool)
+    Em[independent(A, np.flatnonzero(E0 & ~V))] = True
+    eye = np.eye(p)
+    for _ in range(max_iter):
+        if V.any():
+            AV = A[V]
+            H = eye + rho * (AV.T @ AV)
+            g = un + AV.T @ (w[V] + rho * b[V])
+        else:
+            H, g = eye, un
+        E = np.flatnonzero(Em)
+        try:
+            if len(E):
+                AE = A[E]
+                L = np.linalg.cholesky(H)
+                Y = np.linalg.solve(L, np.column_stack([AE.T, g]))  # L⁻¹ [Aᴱᵀ g]
+                LA, Lg = Y[:, :-1], Y[:, -1]
+                mu = np.linalg.solve(LA.T @ LA, b[E] - LA.T @ Lg)
+                u = np.linalg.solve(L.T, Lg + LA @ mu)
+            else:
+                mu = np.zeros(0)
+                u = np.linalg.solve(H, g)
+        except np.linalg.LinAlgError:
+            return None
+        r = b - A @ u
+        muf = np.zeros(K)
+        muf[E] = mu
+        neg = Em & (muf < -tol)
+        big = Em & soft & (muf > w + tol)
+        fresh = ~Em & ~V & (r > tol)
+        back = V & (r < -tol)
+        if not (neg.any() or big.any() or fresh.any() or back.any()):
+            return u, Em, V
+        V = (V & ~back) | big
+        new = fresh | back
+        kept = np.flatnonzero(Em & ~neg & ~big)
+        cand = np.flatnonzero(new)[np.argsort(-r[new], kind="stable")]
+        chosen = independent(A, np.concatenate([kept, cand]))
+        Em = np.zeros(K, dtype=bool)
+        Em[chosen] = True
+        if not (neg.any() or big.any() or back.any()) and len(chosen) == len(kept):
+            # every violated row depends on E: swap the most violated one in for the row of E
+            # whose multiplier reaches zero first as its own grows (Goldfarb–Idnani's step)
+            c = int(cand[0])
+            t = np.linalg.lstsq(A[kept].T, A[c], rcond=None)[0]
+            pos = t > 1e-12
+            if not pos.any():
+                return None
+            ratio = np.where(pos, muf[kept] / np.where(pos, t, 1.0), np.inf)
+            Em[kept[int(np.argmin(ratio))]] = False
+            Em[c] = True
+    return None
+
+
 def slack_form(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray
                ) -> tuple[sp.csc_matrix, np.ndarray, sp.csc_matrix, np.ndarray, np.ndarray,
                           np.ndarray]:

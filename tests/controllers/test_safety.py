@@ -255,7 +255,7 @@ def test_solver_failure_brakes_and_is_counted(monkeypatch, mode, solver):
     monkeypatch.setattr(qpsolvers, "solve_qp", broken)
     monkeypatch.setattr(_BrokenPiqp, "mode", "raise" if mode == "none" else mode)
     monkeypatch.setattr(piqp, "SparseSolver", _BrokenPiqp)
-    f = make(solver=solver)
+    f = make(solver=solver, warm_start=False)
     x = np.array([[5.0, 5.0], [5.6, 5.0], [30.0, 15.0]])
     un = np.array([[1.0, 0.0], [-1.0, 0.0], [2.0, 0.0]])
     res = f.filter(x, np.zeros((0, 2)), np.zeros((0, 2)), None, un)
