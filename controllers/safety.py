@@ -178,7 +178,6 @@ class SafetyFilter:
         self.segments = seg
         self.stats = SafetyStats()
         self._weights = self.safety.weights()
-        self._poly: dict[int, np.ndarray] = {}
         self._warm: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         self._offsets = np.einsum("kj,kj->k", self.vertices, self.normals)
         sp_ = self.safety
@@ -380,47 +379,6 @@ class SafetyFilter:
 
     def dense(self, rows: sr.Rows, movers: np.ndarray, edges: list[np.ndarray] | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The QP of the defenders ``movers`` as dense ``A u ≥ b`` over their stacked command,
-        with the slack weights ``w``: their CBF rows (the movers are whole components of the
-        defender–defender rows, so no row links a mover to another defender), then each mover's
-        polygon edges ``−N·uᵢ ≥ −vmax cos(π/32)`` (hard, ``w = inf``): ``edges[i]`` of the
-        i-th mover, all 32 when ``edges`` is None."""
-        m = len(movers)
-        local = np.full(self._n_max(rows, movers), -1, dtype=np.intp)
-        local[movers] = np.arange(m)
-        l1 = local[rows.i1]
-        keep = l1 >= 0
-        k = int(np.count_nonzero(keep))
-        poly = self._polygon(m)
-        ne = len(_NORMALS)
-        pick = np.arange(ne * m) if edges is None or m == 0 else np.concatenate(
-            [ne * i + np.asarray(e, dtype=np.intp) for i, e in enumerate(edges)])
-        poly = poly[pick]
-        A = np.zeros((k + len(poly), 2 * m))
-        r = np.arange(k)
-        c1 = 2 * l1[keep]
-        A[r, c1] = rows.a1[keep, 0]
-        A[r, c1 + 1] = rows.a1[keep, 1]
-        i2 = rows.i2[keep]
-        two = np.flatnonzero(i2 >= 0)
-        c2 = 2 * local[i2[two]]
-        A[two, c2] = rows.a2[keep][two, 0]
-        A[two, c2 + 1] = rows.a2[keep][two, 1]
-        A[k:] = poly
-        b = np.concatenate([rows.b[keep], np.full(len(poly), -self.params.vmax * _APOTHEM)])
-        w = np.concatenate([self._weights[rows.kind[keep]], np.full(len(poly), np.inf)])
-        keys = np.concatenate([rows.keys()[keep], -1 - (ne * movers[pick // ne] + pick % ne)])
-        return A, b, w, keys
-
-    @staticmethod
-    def _n_max(rows: sr.Rows, movers: np.ndarray) -> int:
-        return 1 + max(int(rows.i1.max(initial=-1)), int(rows.i2.max(initial=-1)),
-                       int(movers.max(initial=-1)))
-
-    def _polygon(self, m: int) -> np.ndarray:
-        """``−N`` block-diagonal for m defenders (32 m, 2 m), cached."""
-        got = self._poly.get(m)
-        if got is None:
-            got = -np.kron(np.eye(m), _NORMALS)
-            self._poly[m] = got
-        return got
+        """The QP of the defenders ``movers`` as dense ``A u ≥ b`` with slack weights and row
+        keys (:func:`controllers.safety_solve.dense_qp`)."""
+        return ss.dense_qp(rows, movers, self._weights, self.params.vmax, edges)

@@ -26,16 +26,20 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from controllers import safety_rows as sr
+from controllers.cbf import _APOTHEM, _NORMALS
+
 
 def kkt_residual(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
-                 u: np.ndarray) -> float:
+                 u: np.ndarray, at_tol: float = 1e-7) -> float:
     """The largest violation of the KKT conditions at ``u`` (0 at the optimum): every multiplier
     is recovered from the rows' residuals, ``λ = w + ρ r`` where ``r > 0``, and those of the rows
-    at ``r = 0`` by least squares; the result is the worst of the stationarity error, a hard row's
-    violation, and a multiplier outside ``[0, w]`` on a row at its bound."""
+    at ``r = 0`` (``|r| ≤ at_tol (1 + max|b|)``) by least squares; the result is the worst of the
+    stationarity error, a hard row's violation, and a multiplier outside ``[0, w]`` on a row at
+    its bound."""
     r = b - A @ u
     scale = 1.0 + float(np.max(np.abs(b), initial=0.0))
-    at = np.abs(r) <= 1e-7 * scale
+    at = np.abs(r) <= at_tol * scale
     over = (r > 0) & ~at
     if np.any(over & ~np.isfinite(w)):
         return float(np.max(r[over & ~np.isfinite(w)]))
@@ -192,3 +196,53 @@ def solve_qpsolvers(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un:
     if z is None or np.shape(z) != (P.shape[0],) or not np.all(np.isfinite(z)):
         return None
     return np.asarray(z[:len(un)], dtype=float)
+
+
+_POLYGON: dict[int, np.ndarray] = {}
+
+
+def _polygon(m: int) -> np.ndarray:
+    """``−N`` block-diagonal for m defenders (32 m, 2 m), cached."""
+    got = _POLYGON.get(m)
+    if got is None:
+        got = -np.kron(np.eye(m), _NORMALS)
+        _POLYGON[m] = got
+    return got
+
+
+def dense_qp(rows: sr.Rows, movers: np.ndarray, weights: np.ndarray, vmax: float,
+             edges: list[np.ndarray] | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The QP of the defenders ``movers`` as dense ``A u ≥ b`` over their stacked command, with
+    the slack weights ``w`` (``weights`` per :class:`~controllers.safety_rows.Kind`) and each
+    row's key (:meth:`Rows.keys`; polygon edges ``−1 − (32 i + e)``): their CBF rows (the movers
+    are whole components of the defender–defender rows, so no row links a mover to another
+    defender), then each mover's polygon edges ``−N·uᵢ ≥ −vmax cos(π/32)`` (hard, ``w = inf``):
+    ``edges[i]`` of the i-th mover, all 32 when ``edges`` is None."""
+    m = len(movers)
+    n = 1 + max(int(rows.i1.max(initial=-1)), int(rows.i2.max(initial=-1)),
+                int(movers.max(initial=-1)))
+    local = np.full(n, -1, dtype=np.intp)
+    local[movers] = np.arange(m)
+    l1 = local[rows.i1]
+    keep = l1 >= 0
+    k = int(np.count_nonzero(keep))
+    ne = len(_NORMALS)
+    pick = np.arange(ne * m) if edges is None or m == 0 else np.concatenate(
+        [ne * i + np.asarray(e, dtype=np.intp) for i, e in enumerate(edges)])
+    poly = _polygon(m)[pick]
+    A = np.zeros((k + len(poly), 2 * m))
+    r = np.arange(k)
+    c1 = 2 * l1[keep]
+    A[r, c1] = rows.a1[keep, 0]
+    A[r, c1 + 1] = rows.a1[keep, 1]
+    i2 = rows.i2[keep]
+    two = np.flatnonzero(i2 >= 0)
+    c2 = 2 * local[i2[two]]
+    A[two, c2] = rows.a2[keep][two, 0]
+    A[two, c2 + 1] = rows.a2[keep][two, 1]
+    A[k:] = poly
+    b = np.concatenate([rows.b[keep], np.full(len(poly), -vmax * _APOTHEM)])
+    w = np.concatenate([weights[rows.kind[keep]], np.full(len(poly), np.inf)])
+    keys = np.concatenate([rows.keys()[keep], -1 - (ne * movers[pick // ne] + pick % ne)])
+    return A, b, w, keys

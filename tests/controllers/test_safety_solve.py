@@ -107,7 +107,7 @@ def test_active_set_meets_kkt_and_agrees_with_piqp(seed, p, k, warm):
         assert kkt_holds(A, b, w, 1.0, un, u)
         assert ss.kkt_residual(A, b, w, 1.0, un, u) < 1e-7
         np.testing.assert_allclose(u, ref, atol=1e-5)
-    assert ss.kkt_residual(A, b, w, 1.0, un, ref) < 1e-5
+    assert ss.kkt_residual(A, b, w, 1.0, un, ref, at_tol=1e-5) < 1e-4  # piqp's accuracy
 
 
 def test_slack_form_is_the_qp():
