@@ -10,7 +10,8 @@ Run: ``.venv/bin/python benchmarks/bench_controller.py [--rounds 3] [--steps 200
 [--safety]`` (``--parts`` adds a per-part breakdown of the fast step; ``--safety`` also times the
 step behind the safety QP, :class:`rink_sim.defences.safe.SafeDefence`, against the plain step in
 the same rounds, on the configurations above, where the defence's command is already safe, and on
-a pile-up where the QP must run; goal of issue 15: <= 0.5 ms per step).
+a pile-up where the QP must run, warm (the previous frame's active set, as in a run) and cold;
+goal of issue 15: <= 0.5 ms per step).
 The machine is shared: the load average is printed next to the figures.
 """
 
@@ -157,8 +158,16 @@ def _bench_safety(args: argparse.Namespace) -> None:
               f"{'-' if res.rows is None else len(res.rows)}, "
               f"defenders in the QP {len(res.movers)}, largest change of u {moved:.3f} m/s; "
               f"{'meets' if s <= 0.5 else 'misses'} the 0.5 ms goal")
+    cold_ms, warm = [], safe.filter._warm
+    for _ in range(args.rounds):  # the pile-up with no active set to start from (first frame)
+        cold_ms.append(_median_ms(lambda s: (setattr(safe.filter, "_warm", (warm[0][:0],
+                                                                           warm[1][:0])),
+                                             safe.command(s)), PILEUP, steps))
+    print(f"  corner pile-up, cold (no previous frame's active set): with safety "
+          f"{statistics.median(cold_ms):.3f} ms/step")
     st = safe.filter.stats
-    print(f"  solves {st.solves} of {st.frames} frames, failures {st.failures}")
+    print(f"  solves {st.solves} of {st.frames} frames, failures {st.failures}, by the "
+          f"warm-started active-set solve {st.active_set}, by piqp {st.solves - st.active_set}")
 
 
 if __name__ == "__main__":
