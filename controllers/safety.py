@@ -335,10 +335,17 @@ class SafetyFilter:
                 self.stats.active_set += 1
                 return u.reshape(-1, 2)
         z = self._generated(un, rows, movers)
-        if z is not None and self.safety.warm_start:
+        if z is not None:
+            # polish: the active-set solve from piqp's active rows gives the exact optimum
+            # (piqp's point is within ~1e-5 m/s of it, with slack weights up to 1e6)
             r = b - A @ z.ravel()
-            at = np.abs(r) <= 1e-7 * (1.0 + float(np.max(np.abs(b), initial=0.0)))
-            self._warm = (keys[at], keys[(r > 0) & ~at & np.isfinite(w)])
+            at = np.abs(r) <= 1e-5 * (1.0 + float(np.max(np.abs(b), initial=0.0)))
+            V = (r > 0) & ~at & np.isfinite(w)
+            got = ss.active_set(A, b, w, rho, u0, at, V)
+            if got is not None:
+                z = got[0].reshape(-1, 2)
+                at, V = got[1], got[2]
+            self._warm = (keys[at], keys[V])
         return z
 
     def _generated(self, un: np.ndarray, rows: sr.Rows, movers: np.ndarray
