@@ -13,24 +13,17 @@ import csv
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
+from rink_sim.analysis.assignment import assign
 from rink_sim.atomic import atomic_open
 from rink_sim.sim.scene import Scene
+from rink_sim.sim.trace import Trace
 
 
 def deviations(sim: np.ndarray, real: np.ndarray) -> np.ndarray:
-    """sim (K, n, 2), real (K, r, 2) NaN where unseen -> (K, r) matched distance per killer."""
-    out = np.full(real.shape[:2], np.nan)
-    for k in range(len(sim)):
-        seen = np.flatnonzero(np.all(np.isfinite(real[k]), axis=1))
-        if len(seen) == 0:
-            continue
-        r = real[k, seen]
-        c = np.hypot(r[:, None, 0] - sim[k][None, :, 0], r[:, None, 1] - sim[k][None, :, 1])
-        i, j = linear_sum_assignment(c)
-        out[k, seen[i]] = c[i, j]
-    return out
+    """sim (K, n, 2), real (K, r, 2) NaN where unseen -> (K, r) matched distance per killer
+    (the optimal pairing of each frame, :func:`rink_sim.analysis.assignment.assign`)."""
+    return assign(sim, real, real_rows=True).dist
 
 
 def write_deviation_csv(path: str | Path, frames: np.ndarray, t: np.ndarray,
@@ -69,14 +62,16 @@ def deviation_table(rows: list[dict[str, float | str | int]]) -> str:
     return "\n".join(lines)
 
 
-def write_deviation(trace_path: str | Path, scene: Scene | None = None
+def write_deviation(trace_path: str | Path, scene: Scene | None = None,
+                    trace: Trace | None = None
                     ) -> tuple[Path, list[dict[str, float | str | int]]] | None:
-    """``<stem>.deviation.csv`` of a run's trace (None when the scene has no real killers)."""
+    """``<stem>.deviation.csv`` of a run's trace (None when the scene has no real killers);
+    ``trace``: that trace already read (:func:`rink_sim.sim.trace.read_trace`)."""
     from rink_sim.analysis.metrics import _frames, _scene_for
     from rink_sim.analysis.metrics_io import metrics_stem
     from rink_sim.sim.trace import read_trace
 
-    tr = read_trace(trace_path)
+    tr = trace if trace is not None else read_trace(trace_path)
     scn = scene if scene is not None else _scene_for(tr)
     if scn.defenders_real is None:
         return None

@@ -39,6 +39,7 @@ import numpy as np
 
 from controllers.density import DensityGrid
 from controllers.params import Params
+from rink_sim.analysis.assignment import assign
 from rink_sim.analysis.frame_terms import CoverageFrames, goal_side_all, nearest_all
 from rink_sim.analysis.measures import (
     GOAL_SIDE_RADIUS,
@@ -249,8 +250,8 @@ def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None
             blocked[k, receivers] = lanes
             out["in_house_receivers"][k] = len(receivers)
             out["lanes_blocked"][k] = np.count_nonzero(lanes)
-        if real is not None:
-            out["matched_distance"][k] = matched_distance(d, real[fr.frames[k]])
+    if real is not None:  # every frame at once (rink_sim.analysis.assignment)
+        out["matched_distance"][:] = assign(fr.defenders, real[fr.frames]).matched_mean()
     lane_frames = np.isfinite(out["in_house_receivers"])
     half = np.isfinite(near) & (fr.att[..., 0] <= geom.half_x)
     summary = {

@@ -212,9 +212,11 @@ def cmd_run(args: argparse.Namespace) -> int:
                   [("trace", trace), ("trace sidecar", meta_path_for(trace)), ("video", video),
                    ("snapshot", snapshot), *metric_files])
     outputs = RunOutputs(trace=trace, video=video, snapshot=snapshot, snapshot_t=args.snapshot)
-    from rink_sim.render.options import RenderOptions
+    opts = None
+    if video is not None or snapshot is not None:  # headless runs never import the renderer
+        from rink_sim.render.options import RenderOptions
 
-    opts = RenderOptions(view=view_for(args, scene), speed=args.speed)
+        opts = RenderOptions(view=view_for(args, scene), speed=args.speed)
     res = run_scene(scene, outputs, params=params, world_params=settings.world,
                     duration=args.duration, progress=not args.quiet,
                     defence=defence_spec(args, defence), render_options=opts)
@@ -240,12 +242,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.no_metrics:
         from rink_sim.analysis.metrics_io import evaluate_and_write, format_table
 
-        metrics, written = evaluate_and_write(trace, scene)
+        from rink_sim.analysis.deviation import deviation_table, write_deviation
+        from rink_sim.sim.trace import read_trace
+
+        tr = read_trace(trace)  # once, for the metrics and the deviation table
+        metrics, written = evaluate_and_write(trace, scene, tr)
         print()
         print(format_table(metrics))
-        from rink_sim.analysis.deviation import deviation_table, write_deviation
-
-        dev = write_deviation(trace, scene)
+        dev = write_deviation(trace, scene, tr)
         if dev is not None:
             written.append(dev[0])
             print("where the real killers deviated most from the simulated defence:")

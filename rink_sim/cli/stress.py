@@ -25,7 +25,7 @@ def _duration_arg(s: str) -> float:
 
 def add_stress_parser(sub: Any) -> argparse.ArgumentParser:
     """Register the ``stress`` subcommand on ``sub`` (the CLI's subparsers object)."""
-    from rink_sim.stress.runner import DEFAULT_DURATION, DEFAULT_SEEDS, MAX_PER_TEAM
+    from rink_sim.stress.defaults import DEFAULT_DURATION, DEFAULT_SEEDS, MAX_PER_TEAM
 
     sp = sub.add_parser(
         "stress", help="adversarial generated scenes; check the physics invariants at every step",

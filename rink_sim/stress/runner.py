@@ -24,10 +24,8 @@ from rink_sim.errors import ConfigError, SimulationError
 from rink_sim.sim.skater import SkaterModel
 from rink_sim.sim.world import WorldParams
 from rink_sim.stress.check import CaseResult, Check, Violation, run_case
-from rink_sim.stress.scenes import MAX_PER_TEAM, ScenarioKind, generate
-
-DEFAULT_SEEDS = 20
-DEFAULT_DURATION = 4.0
+from rink_sim.stress.defaults import DEFAULT_DURATION, DEFAULT_SEEDS, MAX_PER_TEAM
+from rink_sim.stress.scenes import ScenarioKind, generate
 MAX_LISTED = 10
 """How many violations the report lists (all are counted)."""
 

@@ -31,12 +31,11 @@ from controllers.params import CbfSolver, ClampMode, Params
 from rink_sim.errors import ConfigError
 from rink_sim.sim.rink import Rink, RinkPreset
 from rink_sim.sim.scene import Scene
+from rink_sim.stress.defaults import MAX_PER_TEAM
 
 FPS_CHOICES = (25.0, 30.0)
 """Frame rates the generated scenes use (25 and 30 Hz are the common tracking rates)."""
 
-MAX_PER_TEAM = 10
-"""Largest team size a generated scene uses (the scene format allows 1..10 defenders)."""
 
 PIN_SQUEEZE = 0.15
 """How far a pinning attacker's recorded position presses past body contact [m]."""
