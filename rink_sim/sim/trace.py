@@ -79,27 +79,43 @@ def _f(v: float) -> str:
     return repr(v)
 
 
+def _fs(values: Iterable[float]) -> list[str]:
+    """:func:`_f` of each of ``values`` (Python floats, e.g. from ``ndarray.tolist()``)."""
+    isfinite = math.isfinite
+    return ["" if not isfinite(v) else "0.0" if v == 0.0 else repr(v) for v in values]
+
+
 def frame_rows(fr: TraceFrame) -> Iterator[list[str]]:
     """The CSV rows of one frame: the attackers present, the defenders, then the puck when the
-    controller was given it."""
+    controller was given it.
+
+    Every float is written by :func:`_f`; the arrays are turned into Python floats once per frame
+    (``tolist``), which is what ``float(v)`` of each element gives."""
     frame, t = str(fr.frame), _f(fr.t)
-    for j, pid in enumerate(fr.attacker_ids):
-        pos, vel = fr.att_pos[j], fr.att_vel[j]
-        if not np.all(np.isfinite(pos)):
-            continue
-        yield [
-            frame, t, "attack", pid, _f(pos[0]), _f(pos[1]), _f(vel[0]), _f(vel[1]),
-            "1" if pid == fr.puck_holder else "0", "", "", "", "", "", "", "", "",
-        ]  # fmt: skip
+    att = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2)
+    present = np.flatnonzero(np.isfinite(att).all(axis=1)).tolist()
+    if present:
+        a_xy = _fs(att[present].ravel().tolist())
+        a_v = _fs(np.asarray(fr.att_vel, dtype=float).reshape(-1, 2)[present].ravel().tolist())
+        ids, holder = fr.attacker_ids, fr.puck_holder
+        for r, j in enumerate(present):
+            pid = ids[j]
+            yield [
+                frame, t, "attack", pid, a_xy[2 * r], a_xy[2 * r + 1], a_v[2 * r],
+                a_v[2 * r + 1], "1" if pid == holder else "0", "", "", "", "", "", "", "", "",
+            ]  # fmt: skip
     c = fr.command
+    n = len(fr.defender_ids)
+    cols = _fs(np.concatenate([
+        np.asarray(a, dtype=float).reshape(n, -1)
+        for a in (fr.def_pos, fr.def_vel, c.u, c.u_nom, c.cent, c.h)
+    ], axis=1).ravel().tolist())  # per defender: x y vx vy ux uy nx ny cx cy h
     for i, pid in enumerate(fr.defender_ids):
         target = fr.passcut_target[i]
+        v = cols[11 * i: 11 * i + 11]
         yield [
-            frame, t, "defense", pid,
-            _f(fr.def_pos[i, 0]), _f(fr.def_pos[i, 1]), _f(fr.def_vel[i, 0]), _f(fr.def_vel[i, 1]),
-            "0", _f(c.u[i, 0]), _f(c.u[i, 1]), _f(c.u_nom[i, 0]), _f(c.u_nom[i, 1]),
-            _f(c.cent[i, 0]), _f(c.cent[i, 1]),
-            target if target is not None else "", _f(c.h[i]) if target is not None else "",
+            frame, t, "defense", pid, v[0], v[1], v[2], v[3], "0", v[4], v[5], v[6], v[7], v[8],
+            v[9], target if target is not None else "", v[10] if target is not None else "",
         ]  # fmt: skip
     if fr.puck_vel is not None and fr.puck is not None:
         yield [

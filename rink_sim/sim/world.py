@@ -50,6 +50,41 @@ from rink_sim.errors import ConfigError, SimulationError
 from rink_sim.sim.physics import WorldParams
 from rink_sim.sim.rink import Rink
 
+try:  # the C functions pymunk's Body properties wrap: the same doubles, without a Vec2d each
+    from pymunk._chipmunk import lib as _cp
+except ImportError:  # another pymunk layout: the public properties (same numbers, slower)
+    _cp = None
+
+
+def _get_pos(body: pymunk.Body) -> tuple[float, float]:
+    if _cp is None:
+        p = body.position
+        return p.x, p.y
+    v = _cp.cpBodyGetPosition(body._body)
+    return v.x, v.y
+
+
+def _get_vel(body: pymunk.Body) -> tuple[float, float]:
+    if _cp is None:
+        v = body.velocity
+        return v.x, v.y
+    c = _cp.cpBodyGetVelocity(body._body)
+    return c.x, c.y
+
+
+def _set_vel(body: pymunk.Body, vx: float, vy: float) -> None:
+    if _cp is None:
+        body.velocity = (vx, vy)
+    else:
+        _cp.cpBodySetVelocity(body._body, (vx, vy))
+
+
+def _set_force(body: pymunk.Body, fx: float, fy: float) -> None:
+    if _cp is None:
+        body.force = (fx, fy)
+    else:
+        _cp.cpBodySetForce(body._body, (fx, fy))
+
 
 class World:
     """Boards, goal frames, ``n_defenders`` dynamic defenders and one kinematic body per attacker.
@@ -181,8 +216,8 @@ class World:
     # ------------------------------------------------------------------ state
     def defender_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Defenders' positions and velocities, each (n, 2)."""
-        pos = np.array([tuple(b.position) for b in self.defender_bodies], dtype=float)
-        vel = np.array([tuple(b.velocity) for b in self.defender_bodies], dtype=float)
+        pos = np.array([_get_pos(b) for b in self.defender_bodies], dtype=float)
+        vel = np.array([_get_vel(b) for b in self.defender_bodies], dtype=float)
         return pos, vel
 
     def attacker_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -192,8 +227,8 @@ class World:
         vel = np.full((m, 2), np.nan)
         for j, body in enumerate(self.attacker_bodies):
             if self._present[j]:
-                pos[j] = tuple(body.position)
-                vel[j] = tuple(body.velocity)
+                pos[j] = _get_pos(body)
+                vel[j] = _get_vel(body)
         return pos.reshape(m, 2), vel.reshape(m, 2)
 
     # ------------------------------------------------------------------ stepping
@@ -248,13 +283,13 @@ class World:
                 for j, body in enumerate(self.attacker_bodies) if present[j]]
         cmds = u.tolist()
         defenders = self.defender_bodies
-        pos = [(b.position.x, b.position.y) for b in defenders]
-        vel = [(b.velocity.x, b.velocity.y) for b in defenders]
+        pos = [_get_pos(b) for b in defenders]
+        vel = [_get_vel(b) for b in defenders]
         for k in range(n):
             left = (n - k) * dt
             for body, tx, ty in live:
-                x, y = body.position
-                body.velocity = ((tx - x) / left, (ty - y) / left)
+                x, y = _get_pos(body)
+                _set_vel(body, (tx - x) / left, (ty - y) / left)
             for i, body in enumerate(defenders):
                 vx, vy = vel[i]
                 ux, uy = cmds[i]
@@ -265,13 +300,13 @@ class World:
                     fx, fy, f = fx * f_max / f, fy * f_max / f, f_max
                 if f > self.max_force_applied:
                     self.max_force_applied = f
-                body.force = (fx, fy)
+                _set_force(body, fx, fy)
             self.space.step(dt)
             pos, vel = self._enforce_limits(pos)
             if observer is not None:
                 observer(self)
-                pos = [(b.position.x, b.position.y) for b in defenders]  # it may move them
-                vel = [(b.velocity.x, b.velocity.y) for b in defenders]
+                pos = [_get_pos(b) for b in defenders]  # it may move them
+                vel = [_get_vel(b) for b in defenders]
         for body, tx, ty in live:
             body.position = (tx, ty)
             self.space.reindex_shapes_for_body(body)
@@ -287,14 +322,14 @@ class World:
         vel: list[tuple[float, float]] = []
         inside = True
         for i, body in enumerate(self.defender_bodies):
-            vx, vy = body.velocity
+            vx, vy = _get_vel(body)
             if not (math.isfinite(vx) and math.isfinite(vy)):
                 raise SimulationError(f"defender {i}: non-finite velocity ({vx}, {vy})")
             speed = math.hypot(vx, vy)
             if speed > vmax:
                 vx, vy = vx * vmax / speed, vy * vmax / speed
-                body.velocity = (vx, vy)
-            x, y = body.position
+                _set_vel(body, vx, vy)
+            x, y = _get_pos(body)
             x0, y0 = before[i]
             step = math.hypot(x - x0, y - y0)
             if step > max_step:
