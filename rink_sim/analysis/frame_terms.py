@@ -25,7 +25,17 @@ import numpy as np
 
 from controllers.density import DensityGrid
 from controllers.geometry import DensityGeometry
+from controllers.coverage import column_runs
 from rink_sim.analysis.measures import HOUSE_RADIUS
+
+TIE_ROWS = 1e-6
+"""A cell centre this close (in rows) to a pair's bisector counts as a near-tie."""
+LEVEL_M = 1e-6
+"""A pair of defenders this close in y [m] counts as level."""
+MOMENT_TOL = 1e-8
+"""Bound [m] on how far :meth:`CoverageFrames.frame_quick`'s centroids (moments / cell mass) may
+lie from :meth:`CoverageFrames.frame`'s: float64 sums of at most one grid's cells, ~1e-16
+relative each, on a rink tens of metres across, differ by far less (~1e-11 m at the worst)."""
 
 
 class CoverageFrames:
@@ -47,6 +57,10 @@ class CoverageFrames:
         self._d2 = np.empty(shape)
         self._owner = np.empty(shape, np.intp)
         self._scratch = np.empty(lay.ny * lay.nx)
+        self._mass_t = np.empty((lay.nx, lay.ny))  # column-major mass of frame_quick
+        self._scratch_t = np.empty((lay.nx, lay.ny))
+        self._col_start = (np.arange(lay.nx) * lay.ny)[None, :]
+        self._zeros = np.zeros(16)
 
     def frame(self, att: np.ndarray, vel: np.ndarray, holder: int | None,
               defenders: np.ndarray, puck: np.ndarray | None = None
@@ -76,6 +90,81 @@ class CoverageFrames:
         np.multiply(mass, self.py, out=self._scratch)
         my = np.bincount(owner, self._scratch, n)
         return cost, float(prot), cell_mass, mx, my
+
+    def frame_quick(self, att: np.ndarray, vel: np.ndarray, holder: int | None,
+                    defenders: np.ndarray, puck: np.ndarray | None = None
+                    ) -> tuple[float, float, np.ndarray | None, np.ndarray, np.ndarray]:
+        """:meth:`frame`'s ``J`` and house protection (the same bits) and the cells' moments
+        within :data:`MOMENT_TOL` of :meth:`frame`'s, or None for the cell mass where that
+        cannot be promised (a grid cell within :data:`TIE_ROWS` of a bisector): then only
+        :meth:`frame` knows them.
+
+        The nearest squared distance is the minimum of the same sums as :meth:`frame`'s (a
+        minimum is exact in any order), so J and the house sums are bit for bit :meth:`frame`'s.
+        The cells are not found cell by cell but as runs of rows per column
+        (:func:`controllers.coverage.column_runs`, the controller's own partition), which equals
+        the nearest-defender rule wherever no cell centre lies near a bisector; the moments are
+        then float64 sums in another order (per column, then per cell).
+        """
+        phi = self.grid.phi(att, vel, holder, out=self._phi, puck=puck)
+        mass2 = self._mass
+        np.multiply(phi, self.area, out=mass2, dtype=np.float64)  # == phi.astype(float) * area
+        mass = mass2.reshape(-1)
+        d = np.asarray(defenders, float).reshape(-1, 2)
+        best = self._nearest(d)
+        np.multiply(best, mass, out=self._scratch)
+        cost = float(self._scratch.sum())
+        mh = mass[self.house_idx]
+        house_mass = mh.sum()
+        prot = np.nan
+        if house_mass > 0:
+            prot = mh[best[self.house_idx] <= HOUSE_RADIUS**2].sum() / house_mass
+        n = len(d)
+        if n > 1 and self._near_tie(d):
+            return cost, float(prot), None, self._zeros[:n], self._zeros[:n]
+        lo, hi = column_runs(self.grid.layout, d)
+        keep = hi > lo
+        starts = (lo + self._col_start)[keep]
+        owner = np.broadcast_to(np.arange(n)[:, None], lo.shape)[keep]
+        order = np.argsort(starts, kind="stable")
+        starts, owner = starts[order], owner[order]
+        ends = (hi + self._col_start)[keep][order]
+        if starts[0] != 0 or ends[-1] != mass.size or (starts[1:] != ends[:-1]).any():
+            return cost, float(prot), None, self._zeros[:n], self._zeros[:n]
+        np.multiply(phi.T, self.area, out=self._mass_t, dtype=np.float64)  # column-major mass
+        flat = self._mass_t.reshape(-1)
+        m_run = np.add.reduceat(flat, starts)
+        np.multiply(self._mass_t, self.ys[None, :], out=self._scratch_t)
+        my_run = np.add.reduceat(self._scratch_t.reshape(-1), starts)
+        col = starts // self.grid.layout.ny
+        cell_mass = np.bincount(owner, m_run, n)
+        mx = np.bincount(owner, m_run * self.xs[col], n)
+        my = np.bincount(owner, my_run, n)
+        return cost, float(prot), cell_mass, mx, my
+
+    def _nearest(self, d: np.ndarray) -> np.ndarray:
+        """The nearest squared distance of :meth:`_voronoi` without the owner."""
+        dx2 = (self.xs[None, :] - d[:, :1]) ** 2
+        dy2 = (self.ys[None, :] - d[:, 1:]) ** 2
+        best, d2 = self._best, self._d2
+        np.add(dy2[0][:, None], dx2[0][None, :], out=best)
+        for i in range(1, len(d)):
+            np.add(dy2[i][:, None], dx2[i][None, :], out=d2)
+            np.minimum(best, d2, out=best)
+        return best.reshape(-1)
+
+    def _near_tie(self, d: np.ndarray) -> bool:
+        """Does any pair's bisector pass within :data:`TIE_ROWS` rows of a cell centre in some
+        column, or is a pair level in y (its bisector then runs along a column)?"""
+        lay = self.grid.layout
+        i, j = np.triu_indices(len(d), 1)
+        dx, dy = d[j, 0] - d[i, 0], d[j, 1] - d[i, 1]
+        if np.any(np.abs(dy) < LEVEL_M):
+            return True
+        rhs = 0.5 * ((d[j] ** 2).sum(axis=1) - (d[i] ** 2).sum(axis=1))
+        y = (rhs[:, None] - dx[:, None] * self.xs[None, :]) / dy[:, None]  # bisector's y
+        t = (y - lay.y0) / lay.h - 0.5  # in rows
+        return bool(np.any(np.abs(t - np.rint(t)) < TIE_ROWS))
 
     def _voronoi(self, defenders: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:func:`rink_sim.analysis.measures.coverage_terms`'s nearest squared distance and owner

@@ -40,7 +40,12 @@ import numpy as np
 from controllers.density import DensityGrid
 from controllers.params import Params
 from rink_sim.analysis.assignment import assign
-from rink_sim.analysis.frame_terms import CoverageFrames, goal_side_all, nearest_all
+from rink_sim.analysis.frame_terms import (
+    MOMENT_TOL,
+    CoverageFrames,
+    goal_side_all,
+    nearest_all,
+)
 from rink_sim.analysis.measures import (
     GOAL_SIDE_RADIUS,
     HOUSE_RADIUS,
@@ -224,23 +229,37 @@ def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None
     near[present_all] = near_all[present_all]
     covered[present_all] = covered_all[present_all]
     blocked = np.full((n_k, m), np.nan)
-    cent_err = 0.0
-    for k in range(n_k):
-        d = fr.defenders[k]
+    def coverage_args(k: int) -> tuple[Any, ...]:
         present = np.flatnonzero(present_all[k])
-        a = fr.att[k, present]
         h = int(fr.holder[k])
         h_idx = int(np.searchsorted(present, h)) if h >= 0 else None
         flight = fr.puck[k] if h_idx is None and np.isfinite(fr.puck[k, 0]) else None
-        cost, prot, cell_mass, mx, my = cover.frame(
-            a, vel[fr.frames[k], present], h_idx, d,
-            puck=flight if prm.puck_in_flight else None)
+        return (fr.att[k, present], vel[fr.frames[k], present], h_idx, fr.defenders[k],
+                flight if prm.puck_in_flight else None)
+
+    # the self-check's worst frame: every frame's error from frame_quick's moments (within
+    # MOMENT_TOL of the exact ones), then the exact moments (CoverageFrames.frame) of the frames
+    # that can hold the maximum, so centroid_check_m is exactly the per-frame maximum
+    approx_err = np.full(n_k, -math.inf)
+    exact = np.zeros(n_k, bool)
+    for k in range(n_k):
+        cost, prot, cell_mass, mx, my = cover.frame_quick(*coverage_args(k))
         out["coverage_cost"][k], out["house_protection"][k] = cost, prot
-        for c, cm in ((0, mx), (1, my)):
-            ok = (cell_mass > 0) & np.isfinite(fr.cent[k, :, c])
-            if np.any(ok):
-                cent_err = max(cent_err, float(np.abs(cm[ok] / cell_mass[ok]
-                                                      - fr.cent[k, ok, c]).max()))
+        if cell_mass is None:
+            exact[k] = True
+        else:
+            approx_err[k] = _centroid_error(cell_mass, mx, my, fr.cent[k])
+    top = approx_err.max(initial=-math.inf)
+    cent_err = 0.0
+    if np.isfinite(top):
+        exact |= approx_err >= top - 2 * MOMENT_TOL
+    for k in np.flatnonzero(exact).tolist():
+        _, _, cell_mass, mx, my = cover.frame(*coverage_args(k))
+        cent_err = max(cent_err, _centroid_error(cell_mass, mx, my, fr.cent[k]))
+    for k in range(n_k):
+        d = fr.defenders[k]
+        present = np.flatnonzero(present_all[k])
+        h = int(fr.holder[k])
         if len(present):
             out["marking_distance"][k] = near[k, present].mean()
             out["goal_side_share"][k] = covered[k, present].mean()
@@ -281,6 +300,18 @@ def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None
     }
     defence = str(((tr.meta or {}).get("defence") or {}).get("name", "paper"))
     return Metrics(Path(trace_path), scn.name, prm.p, summary, out, per_attacker, defence)
+
+
+def _centroid_error(cell_mass: np.ndarray, mx: np.ndarray, my: np.ndarray,
+                    cent: np.ndarray) -> float:
+    """Largest ``|moment / cell mass - trace centroid|`` of one frame over its defenders and both
+    axes (cells with mass and a finite trace centroid), -inf when there is none."""
+    err = -math.inf
+    for c, cm in ((0, mx), (1, my)):
+        ok = (cell_mass > 0) & np.isfinite(cent[:, c])
+        if np.any(ok):
+            err = max(err, float(np.abs(cm[ok] / cell_mass[ok] - cent[ok, c]).max()))
+    return err
 
 
 def _facing_share(meta: dict[str, Any] | None) -> float:
