@@ -1,24 +1,29 @@
 """Benchmark: whole ``python -m rink_sim run`` processes, this tree against a baseline revision.
 
-The baseline is the code as it was before the speed work (``--baseline REV``, default
-:data:`BASELINE_REV`), extracted with ``git archive`` into a temporary folder; both trees run the
-very same commands as separate processes, interleaved, on the same machine in the same run, with
+The baseline is the code as it was before this round of speed work (``--baseline REV``, default
+:data:`BASELINE_REV`, main at 31ce106; ``--baseline 71dc447`` is the code before any of issue
+12), extracted with ``git archive`` into a temporary folder; both trees run the very same
+commands as separate processes, interleaved, on the same machine in the same run, with
 ``PYTHONPATH`` pointing at one tree or the other. Each figure is the best of ``--repeat`` runs;
 wall seconds and CPU seconds (user + system of the process and its children, ffmpeg included)
 are both shown, because the machine is shared and CPU time moves less with other people's jobs.
+Every time is the whole process: interpreter start-up and imports included.
 
 Cases (issue 12):
 
+* ``finland headless``: ``run --scene finland --no-video`` with metrics (24 s of play);
 * ``long headless``: a long real power play (default ``2022-02-12 Switzerland at ROC P3 PP3``,
   ~176 s of play), ``run --no-video`` with metrics: goal >= 50x real time;
 * ``long no metrics``: the same with ``--no-metrics``; the metrics' share of a run is
   ``1 - t(no metrics) / t(with metrics)``: goal <= 10 %;
-* ``finland video``: ``run --scene finland`` end to end (MP4, trace, metrics): goal >= 4x;
-* ``scaling``: this tree only, the long scene cut to three lengths (``--duration``): seconds per
-  simulated frame should stay flat (cost linear in frames).
+* ``finland video``: ``run --scene finland`` end to end (MP4, trace, metrics): goal >= 4x
+  (``--no-video-case`` skips it);
+* ``scaling``: both trees, the long scene cut to three lengths (``--duration``), headless with
+  metrics: the CPU milliseconds per simulated frame should stay flat (cost linear in frames).
 
-Every case also compares the traces of both trees with ``cmp``: the speed work must not change a
-single number of the simulation.
+Every case also compares what both trees wrote, byte for byte: the trace, and the metrics
+(``.metrics.json`` without its ``trace`` path, ``.metrics.csv``, ``.deviation.csv``) and the
+printed metrics table: the speed work must not change a single number.
 
 Run: ``.venv/bin/python benchmarks/bench_run.py [--repeat 1] [--scene SCENE.json]`` (a few
 minutes on 2 cores; the long scene is imported from ``--bdc`` when ``--scene`` is not given).
@@ -28,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import filecmp
+import json
 import os
 import resource
 import subprocess
@@ -38,8 +44,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-BASELINE_REV = "71dc447"
-"""The last commit before the speed work (issue 12)."""
+BASELINE_REV = "31ce106"
+"""main before the second round of speed work (issue 12); 71dc447 is before the first."""
 LONG_PP = Path("/work/shared/data/bdc2022/2022-02-12 Switzerland at ROC/"
                "2022-02-12 Switzerland at ROC P3 PP3.csv")
 
@@ -50,21 +56,23 @@ class Timing:
     cpu: float
 
 
-def run(tree: Path, args: list[str]) -> Timing:
-    """One ``python -m rink_sim ARGS`` process with ``tree`` first on the path."""
+def run(tree: Path, args: list[str], stdout: Path | None = None) -> Timing:
+    """One ``python -m rink_sim ARGS`` process with ``tree`` first on the path (its standard
+    output into ``stdout`` when given)."""
     env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "rink_sim", *args], env=env, check=True,
-                   stdout=subprocess.DEVNULL, cwd=tree)
+    with open(stdout or os.devnull, "w") as out:
+        subprocess.run([sys.executable, "-m", "rink_sim", *args], env=env, check=True,
+                       stdout=out, cwd=tree)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return Timing(wall, cpu)
 
 
-def best(tree: Path, args: list[str], repeat: int) -> Timing:
-    runs = [run(tree, args) for _ in range(repeat)]
+def best(tree: Path, args: list[str], repeat: int, stdout: Path | None = None) -> Timing:
+    runs = [run(tree, args, stdout) for _ in range(repeat)]
     return Timing(min(r.wall for r in runs), min(r.cpu for r in runs))
 
 
@@ -76,12 +84,38 @@ def extract(rev: str, into: Path) -> Path:
     return into
 
 
+def same_outputs(a: Path, b: Path) -> bool:
+    """Did two runs' folders get the same trace, metrics and printed metrics table?"""
+    for name in ("t.trace.csv", "t.metrics.csv", "t.deviation.csv"):
+        if (a / name).exists() != (b / name).exists():
+            return False
+        if (a / name).exists() and not filecmp.cmp(a / name, b / name, shallow=False):
+            return False
+    if (a / "t.metrics.json").exists() != (b / "t.metrics.json").exists():
+        return False
+    if (a / "t.metrics.json").exists():
+        ja, jb = (json.loads((d / "t.metrics.json").read_text()) for d in (a, b))
+        ja.pop("trace", None)
+        jb.pop("trace", None)
+        if ja != jb:
+            return False
+    return _table(a / "stdout.txt") == _table(b / "stdout.txt")
+
+
+def _table(path: Path) -> list[str]:
+    """The printed output without the wall-time line and the file paths."""
+    lines = path.read_text().splitlines()
+    return [line for line in lines if not line.startswith("simulated ")
+            and not line.startswith(("  trace    ", "  video    ", "  metrics  "))]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", default=BASELINE_REV, metavar="REV")
     ap.add_argument("--repeat", type=int, default=1, metavar="N")
     ap.add_argument("--scene", type=Path, default=None, help="the long scene .json")
     ap.add_argument("--bdc", type=Path, default=LONG_PP, help="its tracking CSV (imported)")
+    ap.add_argument("--no-video-case", action="store_true", help="skip the finland video case")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench_run_") as tmp_:
         tmp = Path(tmp_)
@@ -98,17 +132,20 @@ def main() -> int:
                            check=True, stdout=subprocess.DEVNULL)
         scene = scene.resolve()
         play, fps = _duration(scene)
+        fin_play, _ = _duration(Path("finland"))
         print(f"load average {os.getloadavg()[0]:.1f}; baseline {args.baseline}; "
               f"long scene {scene.name} ({play:.1f} s of play); best of {args.repeat}")
+        head = ["run", "--no-video", "-q"]
         cases = [
-            ("long headless", play, ["run", "--scene", str(scene), "--no-video", "-q"]),
-            ("long no metrics", play,
-             ["run", "--scene", str(scene), "--no-video", "-q", "--no-metrics"]),
-            ("finland video", 24.0, ["run", "--scene", "finland", "-q"]),
+            ("finland headless", fin_play, [*head, "--scene", "finland"]),
+            ("long headless", play, [*head, "--scene", str(scene)]),
+            ("long no metrics", play, [*head, "--scene", str(scene), "--no-metrics"]),
         ]
-        print(f"\n{'case':<17}{'before wall':>12}{'after wall':>11}{'speed-up':>9}"
+        if not args.no_video_case:
+            cases.append(("finland video", fin_play, ["run", "--scene", "finland", "-q"]))
+        print(f"\n{'case':<18}{'before wall':>12}{'after wall':>11}{'speed-up':>9}"
               f"{'before x rt':>12}{'after x rt':>11}{'before cpu':>11}{'after cpu':>10}"
-              f"  trace")
+              f"{'cpu x':>7}  outputs")
         results: dict[str, tuple[Timing, Timing]] = {}
         for name, seconds, cmd in cases:
             got = []
@@ -118,29 +155,44 @@ def main() -> int:
                 extra = ["--trace", str(out / "t.trace.csv")]
                 if "video" in name:
                     extra += ["--out", str(out / "v.mp4")]
-                got.append(best(tree, cmd + extra, args.repeat))
-            same = filecmp.cmp(tmp / "before" / name.replace(" ", "_") / "t.trace.csv",
-                               tmp / "after" / name.replace(" ", "_") / "t.trace.csv",
-                               shallow=False)
+                got.append(best(tree, cmd + extra, args.repeat, out / "stdout.txt"))
+            same = same_outputs(tmp / "before" / name.replace(" ", "_"),
+                                tmp / "after" / name.replace(" ", "_"))
             b, a = got
             results[name] = (b, a)
-            print(f"{name:<17}{b.wall:>11.2f}s{a.wall:>10.2f}s{b.wall / a.wall:>8.1f}x"
+            print(f"{name:<18}{b.wall:>11.2f}s{a.wall:>10.2f}s{b.wall / a.wall:>8.1f}x"
                   f"{seconds / b.wall:>11.1f}x{seconds / a.wall:>10.1f}x{b.cpu:>10.2f}s"
-                  f"{a.cpu:>9.2f}s  {'identical' if same else 'DIFFERS'}")
+                  f"{a.cpu:>9.2f}s{b.cpu / a.cpu:>6.1f}x  {'identical' if same else 'DIFFER'}")
+        print("\nreal-time factor on CPU seconds (play / cpu; what the wall figure would be on an "
+              "idle machine):")
+        for name, seconds, _ in cases:
+            b, a = results[name]
+            print(f"  {name:<18} before {seconds / b.cpu:6.1f}x   after {seconds / a.cpu:6.1f}x")
         print("\nmetrics' share of the long headless run (1 - no-metrics / with metrics):")
         for i, label in enumerate(("before", "after")):
             w = results["long headless"][i]
             n = results["long no metrics"][i]
             print(f"  {label:<7} wall {1 - n.wall / w.wall:6.1%}   cpu {1 - n.cpu / w.cpu:6.1%}")
-        print("\ncost against frames (this tree, long scene headless with metrics):")
-        print(f"  {'play [s]':>9}{'frames':>8}{'wall [s]':>10}{'cpu [s]':>9}{'ms/frame':>10}"
-              f"{'x real time':>12}")
+        print("\ncost against frames (long scene headless with metrics; ms/frame: CPU per frame; "
+              "marginal: CPU per frame beyond the shortest run, start-up excluded):")
+        print(f"  {'play [s]':>9}{'frames':>8}{'before wall':>12}{'before cpu':>11}"
+              f"{'ms/frame':>9}{'marginal':>9}{'after wall':>11}{'after cpu':>10}{'ms/frame':>9}"
+              f"{'marginal':>9}{'after x rt':>11}")
+        first: list[tuple[int, Timing]] = []
         for dur in (play / 4, play / 2, play):
-            t = best(ROOT, ["run", "--scene", str(scene), "--no-video", "-q", "--duration",
-                            f"{dur:.3f}", "--trace", str(tmp / "scale.trace.csv")], args.repeat)
             frames = int(round(dur * fps)) + 1
-            print(f"  {dur:>9.1f}{frames:>8}{t.wall:>10.2f}{t.cpu:>9.2f}"
-                  f"{1000 * t.cpu / frames:>10.3f}{dur / t.wall:>12.1f}")
+            row = []
+            for tree in (base, ROOT):
+                row.append(best(tree, [*head, "--scene", str(scene), "--duration", f"{dur:.3f}",
+                                       "--trace", str(tmp / "scale.trace.csv")], args.repeat))
+            if not first:
+                first = [(frames, row[0]), (frames, row[1])]
+            marg = ["" if f0 == frames else f"{1000 * (t.cpu - t0.cpu) / (frames - f0):.3f}"
+                    for (f0, t0), t in zip(first, row, strict=True)]
+            b, a = row
+            print(f"  {dur:>9.1f}{frames:>8}{b.wall:>11.2f}s{b.cpu:>10.2f}s"
+                  f"{1000 * b.cpu / frames:>9.3f}{marg[0]:>9}{a.wall:>10.2f}s{a.cpu:>9.2f}s"
+                  f"{1000 * a.cpu / frames:>9.3f}{marg[1]:>9}{dur / a.wall:>10.1f}x")
     return 0
 
 

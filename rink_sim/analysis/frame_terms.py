@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from controllers.coverage import column_runs
 from controllers.density import DensityGrid
 from controllers.geometry import DensityGeometry
-from controllers.coverage import column_runs
 from rink_sim.analysis.measures import HOUSE_RADIUS
 
 TIE_ROWS = 1e-6

@@ -240,9 +240,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif c.get("qp_failures"):
         print(f"  note: {c['qp_failures']} CBF solves failed and fell back to u_nom")
     if not args.no_metrics:
-        from rink_sim.analysis.metrics_io import evaluate_and_write, format_table
-
         from rink_sim.analysis.deviation import deviation_table, write_deviation
+        from rink_sim.analysis.metrics_io import evaluate_and_write, format_table
         from rink_sim.sim.trace import read_trace
 
         tr = read_trace(trace)  # once, for the metrics and the deviation table

@@ -26,6 +26,7 @@ from rink_sim.sim.world import WorldParams
 from rink_sim.stress.check import CaseResult, Check, Violation, run_case
 from rink_sim.stress.defaults import DEFAULT_DURATION, DEFAULT_SEEDS, MAX_PER_TEAM
 from rink_sim.stress.scenes import ScenarioKind, generate
+
 MAX_LISTED = 10
 """How many violations the report lists (all are counted)."""
 
