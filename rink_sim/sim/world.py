@@ -245,11 +245,14 @@ class World:
         )
         present = np.all(np.isfinite(targets), axis=1)
         targets = self.rink.clamp_inside(targets, p.radius)
-        for j, body in enumerate(self.attacker_bodies):
-            if present[j] and not self._present[j]:
-                body.position = (float(targets[j, 0]), float(targets[j, 1]))
-                body.velocity = (0.0, 0.0)
-            self._set_present(j, bool(present[j]))
+        was = self._present
+        for j, now in enumerate(present.tolist()):
+            if now != was[j]:  # comes into view (placed at its target, at rest) or leaves it
+                if now:
+                    body = self.attacker_bodies[j]
+                    body.position = (float(targets[j, 0]), float(targets[j, 1]))
+                    body.velocity = (0.0, 0.0)
+                self._set_present(j, now)
         n = p.substeps(1.0 / frame_dt)
         return u, targets, present, n, frame_dt / n
 
