@@ -57,8 +57,8 @@ class CoverageFrames:
         self._d2 = np.empty(shape)
         self._owner = np.empty(shape, np.intp)
         self._scratch = np.empty(lay.ny * lay.nx)
-        self._mass_t = np.empty((lay.nx, lay.ny))  # column-major mass of frame_quick
-        self._scratch_t = np.empty((lay.nx, lay.ny))
+        self._scratch_t = np.empty((lay.nx, lay.ny))  # column-major, for frame_quick
+        self._pairs: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._col_start = (np.arange(lay.nx) * lay.ny)[None, :]
         self._zeros = np.zeros(16)
 
@@ -131,11 +131,14 @@ class CoverageFrames:
         ends = (hi + self._col_start)[keep][order]
         if starts[0] != 0 or ends[-1] != mass.size or (starts[1:] != ends[:-1]).any():
             return cost, float(prot), None, self._zeros[:n], self._zeros[:n]
-        np.multiply(phi.T, self.area, out=self._mass_t, dtype=np.float64)  # column-major mass
-        flat = self._mass_t.reshape(-1)
-        m_run = np.add.reduceat(flat, starts)
-        np.multiply(self._mass_t, self.ys[None, :], out=self._scratch_t)
+        # phi column by column (its storage order) summed in float64, the cell area applied to
+        # the run sums: the same sums in another order, well within MOMENT_TOL
+        phi_t = phi.T
+        m_run = np.add.reduceat(phi_t.reshape(-1), starts, dtype=np.float64)
+        np.multiply(phi_t, self.ys[None, :], out=self._scratch_t)
         my_run = np.add.reduceat(self._scratch_t.reshape(-1), starts)
+        m_run *= self.area
+        my_run *= self.area
         col = starts // self.grid.layout.ny
         cell_mass = np.bincount(owner, m_run, n)
         mx = np.bincount(owner, m_run * self.xs[col], n)
@@ -157,7 +160,10 @@ class CoverageFrames:
         """Does any pair's bisector pass within :data:`TIE_ROWS` rows of a cell centre in some
         column, or is a pair level in y (its bisector then runs along a column)?"""
         lay = self.grid.layout
-        i, j = np.triu_indices(len(d), 1)
+        pairs = self._pairs.get(len(d))
+        if pairs is None:
+            pairs = self._pairs[len(d)] = np.triu_indices(len(d), 1)
+        i, j = pairs
         dx, dy = d[j, 0] - d[i, 0], d[j, 1] - d[i, 1]
         if np.any(np.abs(dy) < LEVEL_M):
             return True
