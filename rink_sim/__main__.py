@@ -1,29 +1,40 @@
-"""``python -m rink_sim`` → :func:`rink_sim.cli.main.main`.
+"""``python -m rink_sim`` and the ``rink-sim`` console script → :func:`rink_sim.cli.main.main`.
 
-A Ctrl-C while the modules are still being imported (the first fraction of a second) gets the
-same one line as later, not a traceback. After an interrupt (exit 129/130/143) the process ends
-with ``os._exit`` once the output is flushed: the command has cleaned up already, and CPython
-would otherwise turn a KeyboardInterrupt that once crossed a C extension's ``PyRun_String``
-boundary into death by SIGINT (exit -2) at shutdown, even though it was handled.
+Both enter through :func:`console`, so they behave alike:
+
+* a Ctrl-C while the modules are still being imported (the first fraction of a second) gets the
+  same one line as later, not a traceback;
+* after an interrupt (exit 129/130/143) the process ends with ``os._exit`` once the output is
+  flushed: the command has cleaned up already, and CPython would otherwise turn a
+  KeyboardInterrupt that once crossed a C extension's ``PyRun_String`` boundary into death by
+  SIGINT (exit -2) at shutdown, even though it was handled.
 """
 
 import contextlib
 import os
 import sys
+from typing import NoReturn
 
 from rink_sim.interrupts import end_startup
 
-try:
-    from rink_sim.cli.main import main
-except KeyboardInterrupt:
-    sys.stderr.write("rink_sim: interrupted; no partial output was kept\n")
-    sys.exit(130)
-end_startup()  # a Ctrl-C is a KeyboardInterrupt again, which the CLI cleans up after
 
-code = main()
-if code in (129, 130, 143):
-    for stream in (sys.stdout, sys.stderr):
-        with contextlib.suppress(Exception):
-            stream.flush()
-    os._exit(code)
-sys.exit(code)
+def console() -> NoReturn:
+    """Run the CLI on ``sys.argv`` and end the process with its exit status."""
+    try:
+        from rink_sim.cli.main import main
+    except KeyboardInterrupt:
+        sys.stderr.write("rink_sim: interrupted; no partial output was kept\n")
+        sys.exit(130)
+    end_startup()  # a Ctrl-C is a KeyboardInterrupt again, which the CLI cleans up after
+
+    code = main()
+    if code in (129, 130, 143):
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
+if __name__ == "__main__":
+    console()

@@ -32,8 +32,14 @@ def _env() -> dict[str, str]:
     return dict(os.environ, PYTHONPATH=str(ROOT), PYTHONDONTWRITEBYTECODE="1")
 
 
-def _start(argv: list[str], cwd: Path) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-m", "rink_sim", *argv], cwd=cwd, env=_env(),
+CONSOLE = [sys.executable, "-c", "from rink_sim.__main__ import console; console()"]
+"""What the installed ``rink-sim`` script runs (its entry point, checked below)."""
+
+
+def _start(argv: list[str], cwd: Path,
+           launcher: tuple[str, ...] = (sys.executable, "-m", "rink_sim")
+           ) -> subprocess.Popen[str]:
+    return subprocess.Popen([*launcher, *argv], cwd=cwd, env=_env(),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
 
@@ -93,6 +99,26 @@ def test_a_signal_from_outside_keeps_nothing(tmp_path: Path, sig: int, code: int
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == code, err
     assert "no partial output was kept" in _one_line(err)
+    assert list(out.iterdir()) == []
+
+
+def test_the_console_script_enters_where_python_m_does() -> None:
+    from importlib.metadata import entry_points
+
+    (script,) = [e for e in entry_points(group="console_scripts") if e.name == "rink-sim"]
+    assert script.value == "rink_sim.__main__:console"
+
+
+def test_ctrl_c_through_the_console_script_keeps_nothing(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = _start(["run", "--scene", str(_long_scene(tmp_path)), "-q", "--out", str(out / "r.mp4"),
+                   "--trace", str(out / "r.trace.csv")], tmp_path, launcher=tuple(CONSOLE))
+    _wait_for(lambda: any(p.name.endswith((".tmp", ".tmp.mp4")) for p in out.iterdir()), proc)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert _one_line(err) == "rink_sim: interrupted; no partial output was kept"
     assert list(out.iterdir()) == []
 
 
