@@ -189,14 +189,15 @@ def _mean(values: np.ndarray) -> float:
 
 
 def evaluate_trace(trace_path: str | Path, scene: Scene | None = None,
-                   params: Params | None = None) -> Metrics:
+                   params: Params | None = None, trace: Trace | None = None) -> Metrics:
     """Compute every metric of the trace at ``trace_path``.
 
     ``scene`` defaults to the one the sidecar names (source path, then built-in name) and
-    ``params`` to the sidecar's (the paper's defaults without a sidecar). Raises DataError when
-    the trace does not fit the scene.
+    ``params`` to the sidecar's (the paper's defaults without a sidecar); ``trace``: that file
+    already read (:func:`read_trace`), so it is not read again. Raises DataError when the trace
+    does not fit the scene.
     """
-    return evaluate(read_trace(trace_path), scene, params)
+    return evaluate(trace if trace is not None else read_trace(trace_path), scene, params)
 
 
 def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None) -> Metrics:

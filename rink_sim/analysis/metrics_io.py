@@ -12,7 +12,7 @@ import numpy as np
 
 from rink_sim.analysis.charts import Panel, Series, save_chart
 from rink_sim.analysis.measures import GOAL_SIDE_RADIUS, HOUSE_RADIUS, LANE_RADIUS
-from rink_sim.analysis.metrics import PER_FRAME_COLUMNS, Metrics, evaluate, evaluate_trace
+from rink_sim.analysis.metrics import PER_FRAME_COLUMNS, Metrics, evaluate_trace
 from rink_sim.atomic import atomic_open
 from rink_sim.sim.scene import Scene
 from rink_sim.sim.trace import Trace
@@ -140,5 +140,5 @@ def evaluate_and_write(trace_path: str | Path, scene: Scene | None = None,
                        trace: Trace | None = None) -> tuple[Metrics, list[Path]]:
     """:func:`evaluate_trace`, then :func:`write_metrics` beside the trace; ``trace``: that
     trace already read (:func:`rink_sim.sim.trace.read_trace`), so it is not read again."""
-    m = evaluate(trace, scene) if trace is not None else evaluate_trace(trace_path, scene)
+    m = evaluate_trace(trace_path, scene, trace=trace)
     return m, write_metrics(m, metrics_stem(trace_path))
