@@ -61,6 +61,7 @@ class CoverageFrames:
         self._pairs: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._col_start = (np.arange(lay.nx) * lay.ny)[None, :]
         self._zeros = np.zeros(16)
+        self._owners = np.arange(16)[:, None]
 
     def frame(self, att: np.ndarray, vel: np.ndarray, holder: int | None,
               defenders: np.ndarray, puck: np.ndarray | None = None
@@ -124,11 +125,16 @@ class CoverageFrames:
             return cost, float(prot), None, self._zeros[:n], self._zeros[:n]
         lo, hi = column_runs(self.grid.layout, d)
         keep = hi > lo
-        starts = (lo + self._col_start)[keep]
-        owner = np.broadcast_to(np.arange(n)[:, None], lo.shape)[keep]
-        order = np.argsort(starts, kind="stable")
-        starts, owner = starts[order], owner[order]
-        ends = (hi + self._col_start)[keep][order]
+        # each non-empty run's first cell (column-major) with its owner packed in, one sort
+        key = lo + self._col_start
+        key *= n
+        key += self._owners[:n]
+        key = key[keep]
+        key.sort()
+        starts = key // n
+        owner = key - starts * n
+        ends = (hi + self._col_start)[keep]
+        ends.sort()
         if starts[0] != 0 or ends[-1] != mass.size or (starts[1:] != ends[:-1]).any():
             return cost, float(prot), None, self._zeros[:n], self._zeros[:n]
         # phi column by column (its storage order) summed in float64, the cell area applied to
