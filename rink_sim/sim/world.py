@@ -47,43 +47,12 @@ import numpy as np
 import pymunk
 
 from rink_sim.errors import ConfigError, SimulationError
+from rink_sim.sim.bodies import get_pos as _get_pos
+from rink_sim.sim.bodies import get_vel as _get_vel
+from rink_sim.sim.bodies import set_force as _set_force
+from rink_sim.sim.bodies import set_vel as _set_vel
 from rink_sim.sim.physics import WorldParams
 from rink_sim.sim.rink import Rink
-
-try:  # the C functions pymunk's Body properties wrap: the same doubles, without a Vec2d each
-    from pymunk._chipmunk import lib as _cp
-except ImportError:  # another pymunk layout: the public properties (same numbers, slower)
-    _cp = None
-
-
-def _get_pos(body: pymunk.Body) -> tuple[float, float]:
-    if _cp is None:
-        p = body.position
-        return p.x, p.y
-    v = _cp.cpBodyGetPosition(body._body)
-    return v.x, v.y
-
-
-def _get_vel(body: pymunk.Body) -> tuple[float, float]:
-    if _cp is None:
-        v = body.velocity
-        return v.x, v.y
-    c = _cp.cpBodyGetVelocity(body._body)
-    return c.x, c.y
-
-
-def _set_vel(body: pymunk.Body, vx: float, vy: float) -> None:
-    if _cp is None:
-        body.velocity = (vx, vy)
-    else:
-        _cp.cpBodySetVelocity(body._body, (vx, vy))
-
-
-def _set_force(body: pymunk.Body, fx: float, fy: float) -> None:
-    if _cp is None:
-        body.force = (fx, fy)
-    else:
-        _cp.cpBodySetForce(body._body, (fx, fy))
 
 
 class World:

@@ -186,3 +186,23 @@ def test_frame_rows_equal_the_element_by_element_formatting():
                     attacker_ids=("A", "B", "C", "D"), att_pos=att, att_vel=vel,
                     puck_holder="C", command=cmd, passcut_target=("A", None, "D"))
     assert list(frame_rows(fr)) == _rows_reference(fr)
+
+
+# ---------------------------------------------------------------- pymunk body access
+@pytest.mark.parametrize("c_functions", [True, False])
+def test_body_helpers_read_and_write_what_the_properties_do(monkeypatch, c_functions):
+    import pymunk
+
+    from rink_sim.sim import bodies
+
+    if not c_functions:
+        monkeypatch.setattr(bodies, "_cp", None)
+    body = pymunk.Body(85.0, 1.0)
+    body.position = (1.0 / 3.0, -2.5e-7)
+    body.velocity = (0.1 + 0.2, -3.0)
+    assert bodies.get_pos(body) == (body.position.x, body.position.y) == (1.0 / 3.0, -2.5e-7)
+    assert bodies.get_vel(body) == (0.1 + 0.2, -3.0)
+    bodies.set_vel(body, 1e-300, 2.0 / 7.0)
+    bodies.set_force(body, -4.0, 1.0 / 9.0)
+    assert tuple(body.velocity) == (1e-300, 2.0 / 7.0)
+    assert tuple(body.force) == (-4.0, 1.0 / 9.0)
