@@ -212,9 +212,11 @@ def cmd_run(args: argparse.Namespace) -> int:
                   [("trace", trace), ("trace sidecar", meta_path_for(trace)), ("video", video),
                    ("snapshot", snapshot), *metric_files])
     outputs = RunOutputs(trace=trace, video=video, snapshot=snapshot, snapshot_t=args.snapshot)
-    from rink_sim.render.options import RenderOptions
+    opts = None
+    if video is not None or snapshot is not None:  # headless runs never import the renderer
+        from rink_sim.render.options import RenderOptions
 
-    opts = RenderOptions(view=view_for(args, scene), speed=args.speed)
+        opts = RenderOptions(view=view_for(args, scene), speed=args.speed)
     res = run_scene(scene, outputs, params=params, world_params=settings.world,
                     duration=args.duration, progress=not args.quiet,
                     defence=defence_spec(args, defence), render_options=opts)
@@ -238,14 +240,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif c.get("qp_failures"):
         print(f"  note: {c['qp_failures']} CBF solves failed and fell back to u_nom")
     if not args.no_metrics:
+        from rink_sim.analysis.deviation import deviation_table, write_deviation
         from rink_sim.analysis.metrics_io import evaluate_and_write, format_table
+        from rink_sim.sim.trace import read_trace
 
-        metrics, written = evaluate_and_write(trace, scene)
+        tr = read_trace(trace)  # once, for the metrics and the deviation table
+        metrics, written = evaluate_and_write(trace, scene, tr)
         print()
         print(format_table(metrics))
-        from rink_sim.analysis.deviation import deviation_table, write_deviation
-
-        dev = write_deviation(trace, scene)
+        dev = write_deviation(trace, scene, tr)
         if dev is not None:
             written.append(dev[0])
             print("where the real killers deviated most from the simulated defence:")
