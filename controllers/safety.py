@@ -22,13 +22,14 @@ few m/s), and when they cannot, the cheapest rows give way first.
 5. the paper's pass cut (10²) — a tactic, softer than every collision row;
 6. staying close to the defence's command (the quadratic cost).
 
-Solved with piqp's own API (``piqp.SparseSolver``, :mod:`controllers.safety_solve`, which says
-why the hot path does not go through qpsolvers; ``SafetyParams(solver="qpsolvers:piqp")`` does).
-piqp is an interior-point method and does not warm-start, so nothing is carried between frames.
-What keeps the filter fast is exact: when ``u_nom`` already satisfies every row (and the speed
-limit), it is the QP's unique optimum (cost 0) and no solver runs; only the connected groups of
-defenders holding a violated row enter the QP; the speed polygon's edges are added as needed. A
-solver error, a missing or non-finite solution falls back to braking (``u = 0`` for the
+Solved (:mod:`controllers.safety_solve`) by an active-set iteration warm-started from the
+previous frame's active rows, which returns only a point meeting the QP's KKT conditions (the
+optimum); when it does not converge, by piqp's own API (``piqp.SparseSolver``; the module says why
+the hot path does not go through qpsolvers, ``SafetyParams(solver="qpsolvers:piqp")`` does),
+whose point the active-set iteration then polishes. What else keeps the filter fast is exact:
+when ``u_nom`` already satisfies every row (and the speed limit), it is the QP's unique optimum
+(cost 0) and no solver runs; only the connected groups of defenders holding a violated row enter
+the QP; the speed polygon's edges are added as needed. A solver error, a missing or non-finite solution falls back to braking (``u = 0`` for the
 defenders of the QP, which keeps every static and defender–defender barrier from decreasing) and
 is counted in :attr:`SafetyFilter.stats`.
 """
