@@ -29,7 +29,8 @@ the hot path does not go through qpsolvers, ``SafetyParams(solver="qpsolvers:piq
 whose point the active-set iteration then polishes. What else keeps the filter fast is exact:
 when ``u_nom`` already satisfies every row (and the speed limit), it is the QP's unique optimum
 (cost 0) and no solver runs; only the connected groups of defenders holding a violated row enter
-the QP; the speed polygon's edges are added as needed. A solver error, a missing or non-finite solution falls back to braking (``u = 0`` for the
+the QP; the speed polygon's edges are added as needed. A solver error, a missing or non-finite
+solution falls back to braking (``u = 0`` for the
 defenders of the QP, which keeps every static and defender–defender barrier from decreasing) and
 is counted in :attr:`SafetyFilter.stats`.
 """
@@ -327,9 +328,9 @@ class SafetyFilter:
         A, b, w, keys = self.dense(rows, movers)
         u0 = un[movers].ravel()
         rho = self.safety.slack_quadratic
-        if self.safety.warm_start:
-            prev_e, prev_v = self._warm
-            got = ss.active_set(A, b, w, rho, u0, np.isin(keys, prev_e), np.isin(keys, prev_v))
+        E0, V0 = np.isin(keys, self._warm[0]), np.isin(keys, self._warm[1])
+        if self.safety.warm_start and (E0.any() or V0.any()):  # from nothing: piqp is cheaper
+            got = ss.active_set(A, b, w, rho, u0, E0, V0)
             if got is not None:
                 u, E, V = got
                 self._warm = (keys[E], keys[V])
