@@ -35,11 +35,13 @@ PACKAGES: dict[str, dict[str, list[str]]] = {
     },
     "sim": {
         "source_paths": ["rink_sim/sim/simulation.py", "rink_sim/sim/world.py",
-                         "rink_sim/sim/physics.py"],
+                         "rink_sim/sim/physics.py", "rink_sim/sim/skater.py",
+                         "rink_sim/sim/skater_world.py"],
         "tests": ["tests/rink_sim/test_world.py", "tests/rink_sim/test_simulation.py",
                   "tests/rink_sim/test_physics_params.py", "tests/rink_sim/test_world_params.py",
                   "tests/rink_sim/test_absent_attackers.py",
-                  "tests/rink_sim/test_simulation_loop.py"],
+                  "tests/rink_sim/test_simulation_loop.py", "tests/rink_sim/test_skater.py",
+                  "tests/rink_sim/test_skating_params.py"],
     },
 }
 DIGITS = "1470258369"
@@ -88,27 +90,31 @@ def prepare(package: str, source: Path, work: Path) -> Path:
     return tree
 
 
-def tally(tree: Path) -> tuple[Counter[str], list[str]]:
+def tally(tree: Path) -> tuple[Counter[str], list[str], dict[str, Counter[str]]]:
+    """Counts over the package, its survivors, and the counts per mutated module."""
     counts: Counter[str] = Counter()
     survivors: list[str] = []
-    for meta in sorted((tree / "mutants").rglob("*.meta")):
+    modules: dict[str, Counter[str]] = {}
+    root = tree / "mutants"
+    for meta in sorted(root.rglob("*.meta")):
         data = json.loads(meta.read_text(encoding="utf-8"))
+        module = modules.setdefault(meta.relative_to(root).as_posix().removesuffix(".meta"),
+                                    Counter())
         for name, code in sorted(data.get("exit_code_by_key", {}).items()):
             if code is None:
                 continue  # outside the sample
             if code in KILLED:
-                counts["killed"] += 1
-            elif code in SURVIVED:
-                counts["survived"] += 1
-                survivors.append(name)
-            elif code in NO_TESTS:
-                counts["no tests"] += 1
+                key = "killed"
+            elif code in SURVIVED or code in NO_TESTS:
+                key = "survived" if code in SURVIVED else "no tests"
                 survivors.append(name)
             elif code in SKIPPED:
-                counts["skipped"] += 1
+                key = "skipped"
             else:
-                counts[f"other ({code})"] += 1
-    return counts, survivors
+                key = f"other ({code})"
+            counts[key] += 1
+            module[key] += 1
+    return counts, survivors, modules
 
 
 def score(counts: Counter[str]) -> float:
@@ -116,7 +122,8 @@ def score(counts: Counter[str]) -> float:
     return 100.0 * counts["killed"] / tested if tested else float("nan")
 
 
-def run(package: str, args: argparse.Namespace) -> tuple[Counter[str], list[str], Path]:
+def run(package: str, args: argparse.Namespace
+        ) -> tuple[Counter[str], list[str], dict[str, Counter[str]], Path]:
     if not MUTMUT.is_file():
         raise SystemExit(f"mutmut not found at {MUTMUT}; install the extra: "
                          "pip install -e '.[mutation]'")
@@ -131,8 +138,8 @@ def run(package: str, args: argparse.Namespace) -> tuple[Counter[str], list[str]
                               check=False)
     if proc.returncode != 0:
         raise SystemExit(f"[{package}] mutmut exited {proc.returncode}; see {tree / 'mutmut.log'}")
-    counts, survivors = tally(tree)
-    return counts, survivors, tree
+    counts, survivors, modules = tally(tree)
+    return counts, survivors, modules, tree
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -148,12 +155,17 @@ def main(argv: list[str] | None = None) -> int:
     packages = list(PACKAGES) if args.package == "all" else [args.package]
     report = {}
     for pkg in packages:
-        counts, survivors, tree = run(pkg, args)
+        counts, survivors, modules, tree = run(pkg, args)
         line = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
         print(f"[{pkg}] score {score(counts):.1f} % ({line}); sample {args.sample}/10")
+        for module, c in sorted(modules.items()):
+            tested = c["killed"] + c["survived"] + c["no tests"]
+            if tested:
+                print(f"    {module}: {c['killed']}/{tested} = {score(c):.1f} %")
         for name in survivors:
             print(f"    survived: {name}   (mutmut show {name}, in {tree})")
         report[pkg] = {"score": score(counts), "counts": dict(counts), "survivors": survivors,
+                       "modules": {m: dict(c) for m, c in sorted(modules.items())},
                        "sample": f"{args.sample}/10"}
     if args.report:
         Path(args.report).write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")

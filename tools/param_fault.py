@@ -1,11 +1,12 @@
 """A pytest plugin that makes the code ignore one parameter: the fault the wiring tests must catch.
 
-``RINK_SIM_IGNORE=k`` (a :class:`controllers.params.Params` field) or
-``RINK_SIM_IGNORE=physics.tau`` (a :class:`rink_sim.sim.world.WorldParams` field) makes every
-read of that attribute return the field's default, whatever value the object was built with:
-the code then behaves exactly as if it had never been wired to the field. Several fields may be
-given, comma-separated. Validation, equality, hashing, copies and the recorded settings still see
-the true value.
+``RINK_SIM_IGNORE=k`` (a :class:`controllers.params.Params` field),
+``RINK_SIM_IGNORE=physics.tau`` (a :class:`rink_sim.sim.world.WorldParams` field) or
+``RINK_SIM_IGNORE=physics.skating.a_edge`` (a :class:`rink_sim.sim.skater.SkaterParams` field,
+the ``[physics.skating]`` table) makes every read of that attribute return the field's default,
+whatever value the object was built with: the code then behaves exactly as if it had never been
+wired to the field. Several fields may be given, comma-separated. Validation, equality, hashing,
+copies and the recorded settings still see the true value.
 
 Only :mod:`tools.param_faults` loads it (``pytest -p tools.param_fault``); the product and the
 suite never do. Tests that compare the code with an independent expectation written in the test
@@ -20,9 +21,11 @@ import sys
 from typing import Any
 
 from controllers.params import Params
+from rink_sim.sim.skater import SkaterParams
 from rink_sim.sim.world import WorldParams
 
 ENV = "RINK_SIM_IGNORE"
+SKATING = "physics.skating."
 
 
 _KEEP_FILES = ("dataclasses.py", "<string>", os.path.join("controllers", "params.py"),
@@ -54,8 +57,12 @@ def _ignore(cls: type, names: set[str]) -> None:
 def pytest_configure(config: Any) -> None:
     wanted = [n.strip() for n in os.environ.get(ENV, "").split(",") if n.strip()]
     controller = {n for n in wanted if not n.startswith("physics.")}
-    physics = {n.removeprefix("physics.") for n in wanted if n.startswith("physics.")}
+    skating = {n.removeprefix(SKATING) for n in wanted if n.startswith(SKATING)}
+    physics = {n.removeprefix("physics.") for n in wanted
+               if n.startswith("physics.") and not n.startswith(SKATING)}
     if controller:
         _ignore(Params, controller)
     if physics:
         _ignore(WorldParams, physics)
+    if skating:
+        _ignore(SkaterParams, skating)

@@ -1,11 +1,13 @@
 """Does the suite notice when the code ignores a parameter? One pytest run per field.
 
-For each :class:`~controllers.params.Params` and :class:`~rink_sim.sim.world.WorldParams` field,
+For each :class:`~controllers.params.Params`, :class:`~rink_sim.sim.world.WorldParams` and
+:class:`~rink_sim.sim.skater.SkaterParams` (``physics.skating.NAME``) field,
 run the chosen tests with :mod:`tools.param_fault` making the code read that field's default
 whatever it was given, and report whether the tests caught it (some test failed) or missed it.
 
     python tools/param_faults.py                         # every field, the wiring tests
     python tools/param_faults.py k sigma2 physics.tau    # some fields
+    python tools/param_faults.py physics.skating.a_edge  # a skater-model field
     python tools/param_faults.py --tests tests           # against the whole suite (slow)
 
 Exit status 1 if any fault was missed. Not part of CI: `make faults` runs it.
@@ -25,6 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from controllers.params import Params  # noqa: E402
+from rink_sim.sim.skater import SkaterParams  # noqa: E402
 from rink_sim.sim.world import WorldParams  # noqa: E402
 
 WIRING_TESTS = [
@@ -32,12 +35,14 @@ WIRING_TESTS = [
     "tests/controllers/test_params_wiring_alg4.py",
     "tests/rink_sim/test_physics_params.py",
     "tests/rink_sim/test_params_runs.py",
+    "tests/rink_sim/test_skating_params.py",
 ]
 
 
 def all_fields() -> list[str]:
     return ([f.name for f in dataclasses.fields(Params)]
-            + [f"physics.{f.name}" for f in dataclasses.fields(WorldParams)])
+            + [f"physics.{f.name}" for f in dataclasses.fields(WorldParams)]
+            + [f"physics.skating.{f.name}" for f in dataclasses.fields(SkaterParams)])
 
 
 def run_one(field: str, tests: list[str]) -> tuple[bool, float]:
@@ -56,7 +61,8 @@ def run_one(field: str, tests: list[str]) -> tuple[bool, float]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("fields", nargs="*", help="fields to ignore (default: all; physics.NAME)")
+    ap.add_argument("fields", nargs="*",
+                    help="fields to ignore (default: all; physics.NAME, physics.skating.NAME)")
     ap.add_argument("--tests", nargs="+", default=WIRING_TESTS, help="test paths to run")
     args = ap.parse_args(argv)
     known = all_fields()

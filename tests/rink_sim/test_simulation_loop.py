@@ -14,7 +14,7 @@ from rink_sim.errors import ConfigError, SceneError, SimulationError
 from rink_sim.sim.rink import Rink
 from rink_sim.sim.scene import scene_from_dict
 from rink_sim.sim.simulation import RunStats, Simulation, defender_ids
-from rink_sim.sim.world import World
+from rink_sim.sim.world import World, WorldParams
 
 PRM = Params(grid=0.5)
 
@@ -85,6 +85,12 @@ def test_a_start_too_near_the_boards_names_the_scene_field():
         Simulation(scene_from_dict(data), PRM)
 
 
+def test_a_default_formation_that_does_not_fit_names_n_defenders():
+    # players of radius 8 m (margin 7.95 m): the low pair at x = 7.5 m is too near the end boards
+    with pytest.raises(SceneError, match=r"scene 'tiny': n_defenders: defender 0 position"):
+        Simulation(scene_from_dict(tiny_scene()), PRM, world_params=WorldParams(radius=8.0))
+
+
 def test_world_names_bad_attacker_input_and_a_non_finite_defender():
     w = World(Rink.from_preset("paper"), 1, ("A", "B"))
     with pytest.raises(ConfigError, match=r"attacker positions: expected shape \(2, 2\)"):
@@ -142,3 +148,24 @@ def test_the_squeeze_net_counts_each_projection_and_no_attackers_may_be_an_empty
     w.step_frame(np.zeros((1, 2)), [], 1 / 240)  # one physics step
     assert w.n_projections == 1
     assert w.defender_state()[0][0, 1] >= 0.35 - 1e-9  # back on the ice by the margin
+
+
+def test_a_projection_removes_only_the_outward_velocity_and_the_next_step_tracks_from_it():
+    """At (30, 0.2), moving (1, -2) m/s into the bottom boards: the net puts the centre back on
+    the safe region's edge, the 0.35 m margin above the corner arcs' chord line (y = 0.35 + R (1 -
+    cos(pi/64)), R = 8.5 m: Rink.clamp_inside), and keeps only the velocity along the boards,
+    (1, 0); the limits hand that velocity to the next physics step (two steps, no observer)."""
+    w = World(Rink.from_preset("paper"), 1, ())
+    w.set_defender_positions(np.array([[30.0, 5.0]]))
+    body = w.defender_bodies[0]
+    body.position, body.velocity = (30.0, 0.2), (1.0, -2.0)
+    w.space.reindex_shapes_for_body(body)
+    pos, vel = w._enforce_limits([(30.0, 0.2)])
+    assert w.rink.corner_radius == 8.5
+    assert pos[0] == (30.0, pytest.approx(0.35 + 8.5 * (1 - math.cos(math.pi / 64)), abs=1e-12))
+    assert vel == [(1.0, 0.0)]
+    assert tuple(body.velocity) == (1.0, 0.0) and w.n_projections == 1
+    body.position, body.velocity = (30.0, 0.2), (1.0, -2.0)
+    w.space.reindex_shapes_for_body(body)
+    w.step_frame(np.zeros((1, 2)), [], 1 / 120)  # two physics steps, projected in the first
+    assert w.n_projections >= 2 and w.defender_state()[0][0, 1] >= 0.35 - 1e-9
