@@ -93,6 +93,22 @@ def test_a_default_formation_that_does_not_fit_names_n_defenders():
 
 def test_world_names_bad_attacker_input_and_a_non_finite_defender():
     w = World(Rink.from_preset("paper"), 1, ("A", "B"))
+    with pytest.raises(ConfigError, match=r"^defender positions: expected shape \(1, 2\)"):
+        w.set_defender_positions(np.zeros((2, 2)))
+    with pytest.raises(ConfigError, match=r"inside the boards of rink 'paper'$"):
+        w.set_defender_positions(np.array([[30.0, 0.1]]))
+    with pytest.raises(ConfigError, match=r"^defender commands: expected shape \(1, 2\), got "
+                                          r"\(0, 2\)$"):
+        w.step_frame(np.zeros((0, 2)), np.full((2, 2), np.nan), 0.1)
+    with pytest.raises(SimulationError, match=r"^defender commands: row 0 is \[nan, 0.0\]; "
+                                              r"allowed: finite numbers$"):
+        w.step_frame(np.array([[math.nan, 0.0]]), np.full((2, 2), np.nan), 0.1)
+    with pytest.raises(SimulationError, match=r"^attacker targets: row 1 is \[inf, 0.0\]; "
+                                              r"allowed: finite numbers or NaN for absent$"):
+        w.step_frame(np.zeros((1, 2)), np.array([[1.0, 1.0], [math.inf, 0.0]]), 0.1)
+    with pytest.raises(ConfigError, match=r"^attacker targets: expected shape \(0, 2\), got "):
+        World(Rink.from_preset("paper"), 1, ()).step_frame(np.zeros((1, 2)), np.zeros((1, 2)),
+                                                            0.1)
     with pytest.raises(ConfigError, match=r"attacker positions: expected shape \(2, 2\)"):
         w.set_attacker_positions(np.zeros((3, 2)))
     with pytest.raises(ConfigError, match=r"attacker targets: expected shape \(2, 2\)"):
@@ -169,3 +185,10 @@ def test_a_projection_removes_only_the_outward_velocity_and_the_next_step_tracks
     w.space.reindex_shapes_for_body(body)
     w.step_frame(np.zeros((1, 2)), [], 1 / 120)  # two physics steps, projected in the first
     assert w.n_projections >= 2 and w.defender_state()[0][0, 1] >= 0.35 - 1e-9
+
+
+def test_the_observer_sees_every_physics_step():
+    seen: list[int] = []
+    sim = Simulation(scene_from_dict(tiny_scene()), PRM, observer=lambda w: seen.append(1))
+    list(sim)
+    assert len(seen) == 5 * 24  # five frame steps of 24 physics steps (10 fps, 1/240 s)

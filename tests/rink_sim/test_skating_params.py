@@ -32,7 +32,7 @@ from rink_sim.sim.defence import command_towards
 from rink_sim.sim.rink import Rink
 from rink_sim.sim.scene import scene_from_dict
 from rink_sim.sim.simulation import Simulation
-from rink_sim.sim.skater import BACKWARD, FORWARD, STOP, SkaterParams
+from rink_sim.sim.skater import BACKWARD, FORWARD, STOP, SkaterControl, SkaterParams
 from rink_sim.sim.skater_world import SkaterWorld
 from rink_sim.sim.world import WorldParams
 
@@ -300,8 +300,59 @@ def test_back_command_is_the_fastest_command_skated_backward() -> None:
     assert t["vel"][0, 0] == pytest.approx(-2.5 * DT, rel=1e-12)  # a_back, not a_plow = 1
 
 
+def test_yaw_rate_also_bounds_a_turn_towards_a_command_along_x() -> None:
+    """Facing +y at rest, a slow command towards +x: heading pi/2 − k yaw_rate dt."""
+    t = record(skater("yaw_rate", 3.0, heading=math.pi / 2), (0.5, 0.0), 48)
+    np.testing.assert_allclose(t["heading"], math.pi / 2 - np.arange(1, 49) * 3.0 * DT,
+                               rtol=1e-9)
+
+
+def test_a_stop_turns_the_body_across_on_the_side_nearer_its_heading() -> None:
+    """Moving +x facing −y (across, on the right-hand side), commanded to stand still: the body
+    stays at −pi/2 and brakes as in the stop above (the braking is symmetric)."""
+    expected = skid(DEFAULT, 4.0)
+    t = record(skater(heading=-math.pi / 2, velocity=(4.0, 0.0)), (0.0, 0.0), len(expected))
+    np.testing.assert_allclose(t["vel"][:, 0], expected, rtol=1e-9)
+    np.testing.assert_allclose(t["heading"], -math.pi / 2, atol=1e-12)
+
+
+def one_step(mode: int, v: tuple[float, float], u: tuple[float, float], heading: float = 0.0,
+             **skating: float) -> tuple[int, tuple[float, float]]:
+    """``SkaterControl.step`` once from ``mode``: the new mode and the force [N]."""
+    c = SkaterControl(1, SkaterParams(**skating), 85.0, 0.25)
+    c.face([heading])
+    c.mode[0] = mode
+    f = c.step(0, v[0], v[1], u[0], u[1], DT)
+    return c.mode[0], f
+
+
+def test_the_mode_thresholds_at_equality() -> None:
+    """The documented bounds: a stop ends at (not above) stop_speed / 2 and when the command
+    wants at least 3/4 of the speed along the motion; a command of exactly half the speed does
+    not stop; backward takes commands of at most back_command."""
+    assert one_step(STOP, (1.0, 0.0), (0.0, 0.0))[0] == FORWARD  # 1.0 = stop_speed / 2
+    assert one_step(STOP, (1.01, 0.0), (0.0, 0.0))[0] == STOP
+    assert one_step(STOP, (2.0, 0.0), (1.5, 0.0))[0] == FORWARD  # 1.5 = 0.75 x 2
+    assert one_step(STOP, (2.0, 0.0), (1.49, 0.0))[0] == STOP
+    assert one_step(FORWARD, (3.0, 0.0), (1.5, 0.0))[0] == FORWARD  # |u| = speed / 2
+    assert one_step(FORWARD, (3.0, 0.0), (1.49, 0.0))[0] == STOP
+    assert one_step(FORWARD, (0.0, 0.0), (-2.5, 0.0))[0] == BACKWARD  # |u| = back_command
+    assert one_step(FORWARD, (0.0, 0.0), (-2.51, 0.0))[0] == FORWARD
+
+
+def test_a_sideways_slip_of_exactly_v_skid_still_carves() -> None:
+    """Facing +y, sliding +x at 0.5 m/s = v_skid, no command: the across-blade grip is a_edge
+    (7 m/s², not a_stop = 1), so the wanted 2 m/s² (0.5/τ) is applied in full: F_x = −2 m."""
+    mode, (fx, _) = one_step(FORWARD, (0.5, 0.0), (0.0, 0.0), heading=math.pi / 2, a_stop=1.0)
+    assert mode == FORWARD and fx == pytest.approx(-2.0 * 85.0, rel=1e-12)
+    _, (fx, _) = one_step(FORWARD, (0.51, 0.0), (0.0, 0.0), heading=math.pi / 2, a_stop=1.0)
+    d = passive(DEFAULT, 0.51)
+    assert fx == pytest.approx(-(1.0 + d) * 85.0, rel=1e-12)  # skidding: a_stop
+
+
 def test_face_turns_each_body_towards_the_point_or_up_the_rink_when_on_it() -> None:
     w = SkaterWorld(RINK, 3, (), WorldParams(skater="skater"))
+    np.testing.assert_array_equal(w.headings, [math.pi / 2] * 3)  # before: up the rink
     w.set_defender_positions(np.array([[20.0, 13.0], [25.0, 13.0], [25.0, 10.0]]))
     w.face(np.array([25.0, 13.0]))
     np.testing.assert_allclose(w.headings, [0.0, math.pi / 2, math.pi / 2], atol=1e-12)
@@ -316,6 +367,7 @@ class Towards:
 
     name = "towards"
     last_phi = None
+    default_skater = "disc"
 
     def __init__(self, point: np.ndarray) -> None:
         self.point = np.asarray(point, float)
@@ -328,15 +380,22 @@ class Towards:
         return {"name": self.name}
 
 
-@pytest.mark.parametrize("model", ["skater", "disc"])
-def test_the_skater_field_chooses_the_physics_of_a_run(model: str) -> None:
+@pytest.mark.parametrize(("model", "declared", "physics"), [
+    ("skater", "disc", "skater"), ("disc", "skater", "disc"), ("auto", "skater", "skater"),
+    ("auto", "disc", "disc"),
+])
+def test_the_skater_field_chooses_the_physics_of_a_run(model: str, declared: str,
+                                                       physics: str) -> None:
     """Defenders facing the attackers' centre (16, 15), commanded at 0.8 m/s towards it, with the
     disc's cap vmax = 0.5 m/s: skaters follow the tracking lag u (1 − (1 − dt/τ)^N) past 0.5 m/s
-    (the disc's cap does not apply to them), discs stop at 0.5 m/s."""
+    (the disc's cap does not apply to them), discs stop at 0.5 m/s. ``auto`` takes the
+    defence's ``default_skater``."""
     scene = scene_from_dict(tiny_scene(defenders_initial=[[5.0, 5.0], [5.0, 25.0], [40.0, 5.0],
                                                           [40.0, 25.0]]))
-    sim = Simulation(scene, world_params=WorldParams(skater=model, vmax=0.5),
-                     defence=Towards(np.array([16.0, 15.0])))
+    defence = Towards(np.array([16.0, 15.0]))
+    defence.default_skater = declared
+    sim = Simulation(scene, world_params=WorldParams(skater=model, vmax=0.5), defence=defence)
+    model = physics
     frames = list(sim)
     speed = np.array([np.hypot(f.def_vel[:, 0], f.def_vel[:, 1]) for f in frames])
     steps = 24 * np.arange(6)  # 10 fps: 24 steps of 1/240 s per frame
@@ -349,3 +408,32 @@ def test_the_skater_field_chooses_the_physics_of_a_run(model: str) -> None:
         np.testing.assert_allclose(speed, np.minimum(lagged, 0.5)[:, None].repeat(4, axis=1),
                                    rtol=1e-9, atol=1e-12)
         assert frames[-1].def_heading is None
+
+
+@pytest.mark.parametrize(("extra", "point"), [
+    ({"puck": {"t": [k / 10 for k in range(6)], "x": [30.0] * 6, "y": [5.0] * 6}}, (30.0, 5.0)),
+    ({}, (16.0, 15.0)),  # no puck: the attackers' centre
+    ({"attackers": [{"id": "A1", "t": [0.1], "x": [20.0], "y": [10.0]}],
+      "puck_holder": [None] * 6}, (30.5, 15.0)),  # nobody on the ice at frame 0: the centre
+])
+def test_skaters_start_facing_the_play(extra: dict, point: tuple[float, float]) -> None:
+    start = np.array([[5.0, 5.0], [5.0, 25.0], [40.0, 5.0], [40.0, 25.0]])
+    scene = scene_from_dict(tiny_scene(defenders_initial=start.tolist(), **extra))
+    first = next(iter(Simulation(scene, world_params=WorldParams(skater="skater"),
+                                 defence=Towards(np.array([16.0, 15.0])))))
+    d = np.asarray(point) - start
+    off = first.def_heading - np.arctan2(d[:, 1], d[:, 0])  # the same angle, up to 2 pi
+    np.testing.assert_allclose(np.angle(np.exp(1j * off)), 0.0, atol=1e-12)
+
+
+def test_the_recorded_killers_headings_are_their_direction_of_motion() -> None:
+    """A recorded killer skating +y at 2 m/s, then standing still: heading pi/2, then NaN
+    (slower than 0.5 m/s)."""
+    t = [k / 10 for k in range(6)]
+    real = [{"id": "K1", "t": t, "x": [30.0] * 6, "y": [5.0, 5.2, 5.4, 5.6, 5.6, 5.6]}]
+    scene = scene_from_dict(tiny_scene(defenders_real=real))
+    frames = list(Simulation(scene, world_params=WorldParams(skater="skater"),
+                             defence=Towards(np.array([16.0, 15.0]))))
+    heads = np.array([f.real_def_heading[0] for f in frames])
+    np.testing.assert_allclose(heads[:2], math.pi / 2, atol=1e-12)
+    assert np.isnan(heads[-1])

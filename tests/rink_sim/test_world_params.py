@@ -90,3 +90,27 @@ def test_substeps_and_physics_dt() -> None:
     for bad in (0.0, -30.0, math.inf, math.nan):
         with pytest.raises(ConfigError, match="fps: must be finite and > 0"):
             p.substeps(bad)
+
+
+def test_the_non_tunnelling_bounds_include_equality() -> None:
+    """0.8 m/s x 0.125 s = 0.1 m = 0.1 x (0.5 + 0.5), exactly in floating point: allowed."""
+    assert 0.8 * 0.125 == 0.1 * (0.5 + 0.5)
+    WorldParams(max_dt=0.125, vmax=0.8, radius=0.5, goal_post_radius=0.5,
+                skating=SkaterParams(v_cap=0.8))
+
+
+def test_the_messages_name_the_value_and_what_is_allowed() -> None:
+    with pytest.raises(ConfigError, match=r"world parameter damping: must be > 0 \(1 = no drag\)"):
+        WorldParams(damping=0.0)
+    with pytest.raises(ConfigError,
+                       match=r"^world parameter overlap_correction: must be in \(0, 1\), got 1.0$"):
+        WorldParams(overlap_correction=1.0)
+    with pytest.raises(ConfigError, match=r"skater: got 'ice'; allowed one of 'auto', 'disc', "
+                                          r"'skater'$"):
+        WorldParams(skater="ice")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"skating: must be SkaterParams, got dict$"):
+        WorldParams(skating={"a_edge": 5.0})  # type: ignore[arg-type]
+    SkaterParams(stop_angle=math.pi, back_angle=math.pi)  # "<= pi"
+    with pytest.raises(ConfigError, match=r"^skating parameter back_angle: must be <= pi rad, "
+                                          r"got 4.0$"):
+        SkaterParams(back_angle=4.0)
