@@ -100,7 +100,8 @@ def test_the_non_tunnelling_bounds_include_equality() -> None:
 
 
 def test_the_messages_name_the_value_and_what_is_allowed() -> None:
-    with pytest.raises(ConfigError, match=r"world parameter damping: must be > 0 \(1 = no drag\)"):
+    with pytest.raises(ConfigError,
+                       match=r"^world parameter damping: must be > 0 \(1 = no drag\), got 0$"):
         WorldParams(damping=0.0)
     with pytest.raises(ConfigError,
                        match=r"^world parameter overlap_correction: must be in \(0, 1\), got 1.0$"):
