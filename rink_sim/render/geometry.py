@@ -11,8 +11,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from controllers.geometry import DensityGeometry, GridLayout
+    from rink_sim.sim.rink import Rink
 
 
 @dataclass(frozen=True)
@@ -119,6 +124,15 @@ def make_zone_layout(length: float, width_m: float, blue_line: float, width_px: 
     best = make_layout(visible, width_m, w, legend_rows=2, unit=full.unit)
     zoom = best.transform.scale / full.transform.scale
     return Layout(best.width, best.height, best.top, best.bottom, best.transform, best.unit, zoom)
+
+
+def density_layout(rink: Rink, geometry: DensityGeometry, grid: float) -> GridLayout:
+    """The grid ``controllers.density.DensityGrid(rink.outline, Params(grid=grid), geometry)``
+    lays the density φ on (``TraceFrame.phi``'s shape), without building the density itself."""
+    from controllers.geometry import GridLayout
+
+    lo, hi = rink.outline.min(axis=0), rink.outline.max(axis=0)
+    return GridLayout.covering(float(lo[0]), geometry.half_x, float(lo[1]), float(hi[1]), grid)
 
 
 # ---------------------------------------------------------------------------------------- Voronoi

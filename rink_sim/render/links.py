@@ -19,7 +19,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 _JERSEY = re.compile(r"^[A-Za-z]{2,4}-(\d{1,3})$")
 SHORT = 3
@@ -72,6 +71,8 @@ def match_pairs(simulated: np.ndarray, real: np.ndarray) -> list[Link]:
     ri = np.flatnonzero(np.all(np.isfinite(r), axis=1))
     if len(si) == 0 or len(ri) == 0:
         return []
+    from scipy.optimize import linear_sum_assignment  # scipy.optimize takes ~0.3 s to import
+
     diff = s[si][:, None, :] - r[ri][None, :, :]
     cost = np.hypot(diff[..., 0], diff[..., 1])
     rows, cols = linear_sum_assignment(cost)

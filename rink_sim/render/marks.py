@@ -6,6 +6,7 @@ metres -> pixels step); the renderer decides what to draw.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -53,12 +54,14 @@ def draw_trail(d: ImageDraw.ImageDraw, px: np.ndarray, colour: st.RGB, width: in
     if ok.sum() < 2 or not ok[-1]:  # no trail for a player absent now
         return
     n, chunks = len(px), 3
+    every = bool(ok.all())
     for k in range(chunks):
         lo, hi = (k * (n - 1)) // chunks, ((k + 1) * (n - 1)) // chunks + 1
-        # opaque, pre-mixed with the ice: translucent segments would double up at joints
-        a = 0.25 + 0.5 * (k + 1) / chunks
-        tint = tuple(int(round(a * c + (1 - a) * i)) for c, i in
-                     zip(colour, st.ICE, strict=True))
+        tint = _trail_tint(colour, k, chunks)
+        if every:  # the usual case: one polyline per part, the same as the loop below draws
+            if hi - lo >= 2:
+                d.line(px[lo:hi].ravel().tolist(), fill=tint, width=width)
+            continue
         run: list[float] = []
         for j in range(lo, hi):  # one polyline per run of present samples: never across a gap
             if ok[j]:
@@ -67,6 +70,15 @@ def draw_trail(d: ImageDraw.ImageDraw, px: np.ndarray, colour: st.RGB, width: in
                 d.line(run, fill=tint, width=width)
             if not ok[j]:
                 run = []
+
+
+@functools.lru_cache(maxsize=64)
+def _trail_tint(colour: st.RGB, k: int, chunks: int) -> st.RGB:
+    """Part ``k`` of ``chunks`` of a trail: opaque, pre-mixed with the ice (translucent segments
+    would double up at the joints), older parts fainter."""
+    a = 0.25 + 0.5 * (k + 1) / chunks
+    r, g, b = (int(round(a * c + (1 - a) * i)) for c, i in zip(colour, st.ICE, strict=True))
+    return (r, g, b)
 
 
 def draw_arrow(d: ImageDraw.ImageDraw, a: np.ndarray, b: np.ndarray, radius: float, u: float,

@@ -28,18 +28,19 @@ from typing import TYPE_CHECKING
 import numpy as np
 from PIL import Image, ImageChops, ImageDraw
 
-from rink_sim.errors import ConfigError
 from rink_sim.render import links as lk
 from rink_sim.render import marks
 from rink_sim.render import style as st
 from rink_sim.render.geometry import (
     Layout,
     PixelTransform,
+    density_layout,
     make_layout,
     make_zone_layout,
     voronoi_cells,
     voronoi_edges,
 )
+from rink_sim.render.heat import HeatLayer
 from rink_sim.render.options import RenderOptions
 from rink_sim.render.overlay import draw_bars, draw_clock
 from rink_sim.render.rink import StaticLayers, build_static_layers
@@ -85,16 +86,18 @@ class Renderer:
         self._real_ids = tuple(real_ids)
         self._att_labels: dict[tuple[str, ...], dict[str, str]] = {}
         if phi_layout is None:  # the grid the controller builds for this rink
-            from controllers.density import DensityGrid
-            from controllers.params import Params
-
             geom = geometry if geometry is not None else rink.density_geometry()
-            phi_layout = DensityGrid(rink.outline, Params(grid=grid), geom).layout
+            phi_layout = density_layout(rink, geom, grid)
         self.phi_layout = phi_layout
         in_house = geometry.in_house if geometry is not None else None
         self._in_house = in_house
+        self._house_bounds = None
+        if geometry is not None:  # Y lies in its circle (eq. 26)
+            (hx, hy), hr = geometry.house_centre, geometry.house_radius
+            self._house_bounds = (hx - hr, hx + hr, hy - hr, hy + hr)
         self._static: StaticLayers = build_static_layers(rink, self.layout, in_house,
-                                                         house_visible=opts.house)
+                                                         house_visible=opts.house,
+                                                         house_bounds=self._house_bounds)
         self._ss = 2 if opts.antialias else 1
         u = self.layout.unit * self._ss * self.layout.zoom  # marks zoom with the view
         r = 12.0 * u
@@ -113,27 +116,11 @@ class Renderer:
         self._id_size = max(6, int(round(11.5 * u)))
         self._labelled: dict[tuple[str, str], st.Sprite] = {}
         self._tags: dict[tuple[str, bool], st.Sprite] = {}
-        self._lut = np.array(st.phi_colormap(), dtype=np.uint8).ravel().tolist()
-        self._alpha_lut = st.phi_alpha().tolist()
         self._backgrounds: dict[tuple[bool, bool], Image.Image] = {}
-        # pixel edges of the grid's columns (left to right) and of its rows top to bottom, i.e.
-        # of the rows of phi[::-1]
-        x_lo, _, _, y_hi = phi_layout.extent
-        h = phi_layout.h
-        self._col_px = np.round(self.transform.to_px(np.column_stack(
-            [x_lo + h * np.arange(phi_layout.nx + 1), np.zeros(phi_layout.nx + 1)]))[:, 0])
-        self._row_px = np.round(self.transform.to_px(np.column_stack(
-            [np.zeros(phi_layout.ny + 1), y_hi - h * np.arange(phi_layout.ny + 1)]))[:, 1])
-        self._col_px, self._row_px = self._col_px.astype(int), self._row_px.astype(int)
-        self._heat_box = (int(self._col_px[0]), int(self._row_px[0]), int(self._col_px[-1]),
-                          int(self._row_px[-1]))
         keep = self._static.ice_mask
         if opts.markings:
             keep = ImageChops.multiply(keep, ImageChops.invert(self._static.marks_alpha))
-        self._heat_keep = keep.crop(self._heat_box)
-        # columns past the frame's right edge (the zone view) are never drawn
-        self._last_col = min(int(phi_layout.nx),
-                             int(np.searchsorted(self._col_px, self.layout.width)))
+        self._heat = HeatLayer(phi_layout, self.transform, self.layout.width, keep)
 
     # ------------------------------------------------------------------ public
     @property
@@ -156,11 +143,17 @@ class Renderer:
 
         Returns an (H, W, 3) uint8 array.
         """
+        return np.asarray(self.render_image(frame, history))
+
+    def render_image(self, frame: TraceFrame, history: Sequence[TraceFrame] = ()) -> Image.Image:
+        """:meth:`render` as a new RGB image of :attr:`size`, which
+        :meth:`~rink_sim.render.video.Mp4Writer.append` takes without the copy into an array."""
         opts = self.options
-        img = self._background(frame.real_def_pos is not None and opts.ghosts,
-                               frame.goalie is not None and opts.goalie).copy()
+        background = self._background(frame.real_def_pos is not None and opts.ghosts,
+                                      frame.goalie is not None and opts.goalie)
+        img = background.copy()
         if opts.heatmap and frame.phi is not None:
-            self._paste_heatmap(img, np.asarray(frame.phi))
+            self._heat.paste(img, np.asarray(frame.phi), background)
         ss = self._ss
         canvas = img.resize((img.width * ss, img.height * ss), Image.Resampling.NEAREST) \
             if ss > 1 else img
@@ -168,7 +161,7 @@ class Renderer:
         if ss > 1:
             canvas = canvas.reduce(ss)
         draw_clock(canvas, self.layout, frame.t, frame.frame)
-        return np.asarray(canvas)
+        return canvas
 
     # ------------------------------------------------------------------ static
     def _background(self, with_ghosts: bool, with_goalie: bool = False) -> Image.Image:
@@ -179,38 +172,6 @@ class Renderer:
                       with_goalie)
             self._backgrounds[key] = base
         return self._backgrounds[key]
-
-    # ------------------------------------------------------------------ heatmap
-    def _paste_heatmap(self, img: Image.Image, phi: np.ndarray) -> None:
-        """Blend the colourised φ (normalised by its peak) over the ice, under the markings."""
-        if phi.shape != self.phi_layout.shape:
-            raise ConfigError(
-                f"render: TraceFrame.phi has shape {phi.shape}; the renderer expects the density "
-                f"grid's {self.phi_layout.shape} (pass grid=params.grid or phi_layout to Renderer)"
-            )
-        peak = float(phi.max())
-        if not np.isfinite(peak):  # tolerate NaN / inf cells: they show as no density
-            phi = np.where(np.isfinite(phi), phi, 0.0)
-            peak = float(phi.max())
-        if not peak > 0:
-            return
-        idx = (np.clip(phi[::-1], 0.0, peak) * (255.0 / peak)).astype(np.uint8)
-        # only the cells that show, plus one zero cell around them for the bilinear fade
-        rows, cols = np.flatnonzero(idx.any(axis=1)), np.flatnonzero(idx.any(axis=0))
-        r0, r1 = max(0, rows[0] - 1), min(idx.shape[0], rows[-1] + 2)
-        c0, c1 = max(0, cols[0] - 1), min(idx.shape[1], cols[-1] + 2, self._last_col)
-        box = (int(self._col_px[c0]), int(self._row_px[r0]), int(self._col_px[c1]),
-               int(self._row_px[r1]))
-        if box[2] <= box[0] or box[3] <= box[1]:
-            return
-        big = Image.fromarray(np.ascontiguousarray(idx[r0:r1, c0:c1]), "L").resize(
-            (box[2] - box[0], box[3] - box[1]), Image.Resampling.BILINEAR)
-        # opacity by density, zero off the ice and under the markings (which stay on top)
-        ox, oy = self._heat_box[:2]
-        keep = self._heat_keep.crop((box[0] - ox, box[1] - oy, box[2] - ox, box[3] - oy))
-        alpha = ImageChops.multiply(big.point(self._alpha_lut), keep)
-        big.putpalette(self._lut)
-        img.paste(big.convert("RGB"), box, alpha)
 
     # ------------------------------------------------------------------ dynamic
     def _draw_dynamic(self, canvas: Image.Image, fr: TraceFrame,

@@ -29,6 +29,9 @@ SUPERSAMPLE = 2
 HouseTest = Callable[[np.ndarray], np.ndarray]
 """(N, 2) rink points [m] -> (N,) bool: inside the house area Y."""
 
+Bounds = tuple[float, float, float, float]
+"""A box ``(x_min, x_max, y_min, y_max)`` [m]."""
+
 
 @dataclass(frozen=True)
 class StaticLayers:
@@ -105,11 +108,14 @@ def _markings(p: _Painter, rink: Rink, colour: bool) -> None:
 
 
 def build_static_layers(rink: Rink, layout: Layout, in_house: HouseTest | None,
-                        house_visible: bool) -> StaticLayers:
+                        house_visible: bool, house_bounds: Bounds | None = None) -> StaticLayers:
     """Draw the rink, the house area Y (when ``house_visible``) and return the frame-size layers.
 
     ``in_house`` is evaluated once on the centre of every supersampled pixel (the paper's house
-    definition, eqs. 24-26, mapped onto the rink by ``controllers.geometry.DensityGeometry``).
+    definition, eqs. 24-26, mapped onto the rink by ``controllers.geometry.DensityGeometry``) that
+    lies in ``house_bounds``, a box known to contain Y (e.g. its circle's, eq. 26); None tests the
+    whole defensive half. The house's tint and outline are composited only over the box its mask
+    covers, which gives the same pixels as compositing the whole (zero elsewhere) mask.
     """
     ss = SUPERSAMPLE
     size = (layout.width * ss, layout.height * ss)
@@ -123,11 +129,17 @@ def build_static_layers(rink: Rink, layout: Layout, in_house: HouseTest | None,
     plain.paste(st.ICE, (0, 0, *size), ice)
 
     house = Image.new("L", size, 0)
+    box = None  # where the house mask is non-zero, grown by a margin for the outline's filter
     if house_visible and in_house is not None:
-        house = _house_mask(rink, tf, size, in_house)
+        house = _house_mask(rink, tf, size, in_house, house_bounds)
         house = ImageChops.multiply(house, ice)
-        tint = house.point(lambda v: v * 46 // 255)
-        plain.paste(st.HOUSE, (0, 0, *size), tint)
+        found = house.getbbox()
+        if found is not None:
+            m = _EDGE // 2 + 1
+            box = (max(0, found[0] - m), max(0, found[1] - m), min(size[0], found[2] + m),
+                   min(size[1], found[3] + m))
+            tint = house.crop(box).point(lambda v: v * 46 // 255)
+            plain.paste(st.HOUSE, box, tint)
 
     marks = Image.new("L", size, 0)
     full = plain.copy()
@@ -137,10 +149,13 @@ def build_static_layers(rink: Rink, layout: Layout, in_house: HouseTest | None,
     outside = ImageChops.invert(ice)
     full.paste(st.OUTSIDE, (0, 0, *size), outside)
     marks = ImageChops.multiply(marks, ice)
-    if house_visible and in_house is not None:
-        edge = ImageChops.subtract(house, house.filter(ImageFilter.MinFilter(5)))
-        full.paste(st.HOUSE, (0, 0, *size), edge)
-        marks = ImageChops.lighter(marks, edge)
+    if box is not None:
+        # the outline: the mask minus its erosion; the crop keeps a zero margin around the mask,
+        # so the filter sees the same neighbourhoods as on the whole image
+        crop = house.crop(box)
+        edge = ImageChops.subtract(crop, crop.filter(ImageFilter.MinFilter(_EDGE)))
+        full.paste(st.HOUSE, box, edge)
+        marks.paste(ImageChops.lighter(marks.crop(box), edge), box)
     # the boards: a dark band just outside the outline
     boards_w = max(2, int(round(4 * layout.unit * ss)))
     bd = ImageDraw.Draw(full)
@@ -154,17 +169,29 @@ def build_static_layers(rink: Rink, layout: Layout, in_house: HouseTest | None,
     return StaticLayers(shrink(plain), shrink(full), shrink(marks), shrink(ice))
 
 
-def _house_mask(rink: Rink, tf: PixelTransform, size: tuple[int, int], in_house: HouseTest
-                ) -> Image.Image:
-    """L mask (255 inside Y) at the resolution of ``size``, tested on the pixel centres."""
+_EDGE = 5
+"""Width [supersampled px] of the house outline: the size of the erosion that finds it."""
+
+
+def _house_mask(rink: Rink, tf: PixelTransform, size: tuple[int, int], in_house: HouseTest,
+                bounds: Bounds | None = None) -> Image.Image:
+    """L mask (255 inside Y) at the resolution of ``size``, tested on the pixel centres.
+
+    Only the pixels of ``bounds`` (a box containing Y) are tested, else the columns up to the
+    half line (Y lies within the house circle, in the defensive half).
+    """
     w, h = size
-    # Y lies within the house circle; test only the columns up to the half line to save time
-    x_max_px = int(min(w, np.ceil(tf.to_px(np.array([rink.half_x, 0.0]))[0])))
-    cols = np.arange(x_max_px) + 0.5
-    rows = np.arange(h) + 0.5
-    gx, gy = np.meshgrid(cols, rows)
-    pts = tf.to_rink(np.column_stack([gx.ravel(), gy.ravel()]))
-    inside = np.asarray(in_house(pts), dtype=bool).reshape(h, x_max_px)
+    c0, c1 = 0, int(min(w, np.ceil(tf.to_px(np.array([rink.half_x, 0.0]))[0])))
+    r0, r1 = 0, h
+    if bounds is not None:  # pixel columns / rows whose centres can lie in the box, plus one
+        x_lo, x_hi, y_lo, y_hi = bounds
+        (px_lo, py_hi), (px_hi, py_lo) = tf.to_px(np.array([[x_lo, y_lo], [x_hi, y_hi]]))
+        c0, c1 = max(c0, int(np.floor(px_lo)) - 1), min(c1, int(np.ceil(px_hi)) + 1)
+        r0, r1 = max(r0, int(np.floor(py_lo)) - 1), min(r1, int(np.ceil(py_hi)) + 1)
     mask = np.zeros((h, w), dtype=np.uint8)
-    mask[:, :x_max_px] = np.where(inside, 255, 0)
+    if c1 > c0 and r1 > r0:
+        gx, gy = np.meshgrid(np.arange(c0, c1) + 0.5, np.arange(r0, r1) + 0.5)
+        pts = tf.to_rink(np.column_stack([gx.ravel(), gy.ravel()]))
+        inside = np.asarray(in_house(pts), dtype=bool).reshape(r1 - r0, c1 - c0)
+        mask[r0:r1, c0:c1] = np.where(inside, 255, 0)
     return Image.fromarray(mask, "L")

@@ -1,14 +1,15 @@
 """Encoding only: the MP4 writer, atomic PNG snapshots and the vertical stack used by ``compare``.
 
 :class:`Mp4Writer` pipes RGB frames to ffmpeg (imageio's ffmpeg plugin, H.264 / yuv420p, so any
-browser or QuickTime plays the file). ffmpeg runs in its own process and a feeder thread does the
-blocking pipe writes, so encoding overlaps with the drawing of the next frame. The video goes to a
+browser or QuickTime plays the file). ffmpeg runs in its own process, so encoding overlaps with the
+drawing of the next frame; the frames are written on the drawing thread
+(:mod:`rink_sim.render.pipe` says why there is no feeder thread any more). The video goes to a
 temporary file beside the destination and is renamed onto it only when the writer closes without
 error; an exception or Ctrl-C deletes the temporary file, so no broken MP4 is ever left behind.
 
 ffmpeg is started in ``__enter__``, on the caller's (main) thread and without ``fork()``: no
 ``preexec_fn``, so CPython spawns it with ``vfork``/``posix_spawn``, which do not run
-``pthread_atfork`` handlers. (imageio starts ffmpeg lazily, on the first frame -- here in the
+``pthread_atfork`` handlers. (imageio starts ffmpeg lazily, on the first frame -- then in a
 feeder thread -- with ``preexec_fn=os.setpgrp``, which forces ``fork()``; OpenBLAS's atfork
 handler then tore down its thread pool while the main thread was inside a BLAS call of the
 density, and the run spun forever.) ffmpeg gets its own process group (``process_group=0``), so
@@ -21,10 +22,8 @@ import contextlib
 import functools
 import math
 import os
-import queue
 import subprocess
 import tempfile
-import threading
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
@@ -43,6 +42,7 @@ from rink_sim.atomic import (
 )
 from rink_sim.errors import ConfigError, OutputError
 from rink_sim.render import style as st
+from rink_sim.render.pipe import FramePipe
 
 MACRO_BLOCK = 16
 """Frame width and height must be multiples of this (H.264 macroblocks, yuv420p chroma)."""
@@ -51,9 +51,10 @@ MACRO_BLOCK = 16
 class Mp4Writer:
     """Context manager writing an H.264 MP4 of ``size = (width, height)`` frames at ``fps``.
 
-    ``append`` hands each frame to a feeder thread that pipes it to ffmpeg, so the blocking pipe
-    writes overlap with the drawing of the next frame; at most ``QUEUE_FRAMES`` frames wait.
-    Frames must not be modified after ``append`` (the renderer returns a new array every frame).
+    ``append`` writes each frame into ffmpeg's stdin on the calling thread
+    (:class:`~rink_sim.render.pipe.FramePipe`: a Pillow image straight from its memory); ffmpeg
+    reads and encodes in its own process, so encoding overlaps with the drawing of the next
+    frame.
 
     Args:
         path: the destination ``.mp4``; its folder must exist and be writable.
@@ -61,17 +62,14 @@ class Mp4Writer:
         size: ``(width, height)`` in pixels, both positive multiples of 16.
         crf: x264 constant rate factor (0-51, lower is better); 20 keeps thin lines and small text
             clean.
-        preset: x264 speed preset. ``ultrafast`` (the default) keeps the encoder well ahead of the
-            renderer on a 2-core machine at about 10 MB per 30 s of 720p; ``veryfast`` gives the
-            same picture at a third of the size for ~1.7x the encoder's CPU
-            (``benchmarks/bench_render.py`` measures both).
+        preset: x264 speed preset. ``ultrafast`` (the default) costs the encoder least CPU, at
+            about 7 MB per 24 s of 720p; ``veryfast`` gives the same picture at a third of the
+            size for ~1.7x the encoder's CPU (``benchmarks/bench_render.py`` measures both).
 
     Raises:
         OutputError: the folder is missing or unwritable (on construction), or ffmpeg fails.
         ConfigError: a bad ``fps``, ``size`` or ``crf``, or a frame of the wrong shape / dtype.
     """
-
-    QUEUE_FRAMES = 4
 
     def __init__(self, path: str | os.PathLike[str], fps: float, size: tuple[int, int],
                  crf: int = 20, preset: str = "ultrafast") -> None:
@@ -93,10 +91,8 @@ class Mp4Writer:
         self._where = where
         self._tmp: Path | None = None
         self._proc: subprocess.Popen[bytes] | None = None
+        self._pipe: FramePipe | None = None
         self._log: Any = None
-        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=self.QUEUE_FRAMES)
-        self._thread: threading.Thread | None = None
-        self._error: BaseException | None = None
 
     def ffmpeg_command(self, out: Path) -> list[str]:
         """The ffmpeg command line: raw RGB frames on stdin, H.264 / yuv420p MP4 at ``out``."""
@@ -117,8 +113,8 @@ class Mp4Writer:
             self._proc = subprocess.Popen(
                 self.ffmpeg_command(self._tmp), stdin=subprocess.PIPE,
                 stdout=subprocess.DEVNULL, stderr=self._log, close_fds=True, process_group=0)
-            self._thread = threading.Thread(target=self._feed, name="mp4-feeder", daemon=True)
-            self._thread.start()
+            assert self._proc.stdin is not None
+            self._pipe = FramePipe(self._proc.stdin)
         except OSError as e:
             self._discard()
             raise OutputError(f"{self._where}: cannot start ffmpeg: {e.strerror or e}") from e
@@ -126,22 +122,6 @@ class Mp4Writer:
             self._discard()
             raise
         return self
-
-    def _feed(self) -> None:
-        """Feeder thread: pipe queued frames to ffmpeg until the ``None`` sentinel."""
-        pipe = self._proc.stdin if self._proc is not None else None
-        while True:
-            image = self._queue.get()
-            if image is None:
-                return
-            if self._error is not None:
-                continue  # keep draining so append() never blocks on a dead encoder
-            try:
-                if pipe is None:
-                    raise OutputError("ffmpeg is not running")
-                pipe.write(image.tobytes() if not image.flags.c_contiguous else image.data)
-            except BaseException as e:  # reported to the main thread by append / close
-                self._error = e
 
     def _ffmpeg_said(self) -> str:
         if self._log is None:
@@ -155,6 +135,7 @@ class Mp4Writer:
     def _close_process(self, kill: bool) -> int | None:
         """Wait for ffmpeg to finish (its stdin closed) or kill it; return its exit status."""
         proc, self._proc = self._proc, None
+        self._pipe = None
         if proc is None:
             return None
         if kill:
@@ -165,29 +146,31 @@ class Mp4Writer:
                 proc.stdin.close()
         return proc.wait()
 
-    def _check(self) -> None:
-        if self._error is not None:
-            said = self._ffmpeg_said()
-            raise OutputError(f"{self._where}: ffmpeg stopped after {self.frames_written} "
-                              f"frames: {said or self._error}") from self._error
-
-    def append(self, image: np.ndarray) -> None:
-        """Queue one (height, width, 3) uint8 frame for encoding."""
-        if self._thread is None:
+    def append(self, image: np.ndarray | Image.Image) -> None:
+        """Encode one frame: a (height, width, 3) uint8 array or an RGB image of :attr:`size`
+        (``Renderer.render_image``: written straight from the image's memory)."""
+        if self._pipe is None:
             raise OutputError(f"{self._where}: append() outside the 'with' block")
         w, h = self.size
-        if image.shape != (h, w, 3) or image.dtype != np.uint8:
+        if isinstance(image, Image.Image):
+            if image.mode != "RGB" or image.size != (w, h):
+                raise ConfigError(f"{self._where}: frame {self.frames_written} is a "
+                                  f"{image.size[0]}x{image.size[1]} {image.mode} image; "
+                                  f"allowed {w}x{h} RGB")
+        elif image.shape != (h, w, 3) or image.dtype != np.uint8:
             raise ConfigError(f"{self._where}: frame {self.frames_written} has shape "
                               f"{image.shape} {image.dtype}; allowed ({h}, {w}, 3) uint8")
-        self._check()
-        self._queue.put(np.ascontiguousarray(image))
+        try:
+            if isinstance(image, Image.Image):
+                self._pipe.write_image(image)
+            else:
+                self._pipe.stream.write(np.ascontiguousarray(image).data)
+        except (OSError, ValueError) as e:  # EPIPE: ffmpeg has stopped
+            code = self._close_process(kill=True)
+            said = self._ffmpeg_said()
+            raise OutputError(f"{self._where}: ffmpeg stopped after {self.frames_written} "
+                              f"frames: {said or e or f'exit status {code}'}") from e
         self.frames_written += 1
-
-    def _stop_feeder(self) -> None:
-        if self._thread is not None:
-            self._queue.put(None)
-            self._thread.join()
-            self._thread = None
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
@@ -197,8 +180,6 @@ class Mp4Writer:
         if self._tmp is None:
             return
         try:
-            self._stop_feeder()
-            self._check()
             if self.frames_written == 0:
                 raise OutputError(f"{self._where}: no frames were written; the run produced "
                                   "nothing to encode")
@@ -218,22 +199,13 @@ class Mp4Writer:
             raise
 
     def _discard(self) -> None:
-        """Kill ffmpeg, drop queued frames, stop the feeder (errors ignored), delete the file."""
+        """Kill ffmpeg (errors ignored) and delete the temporary file."""
         try:
-            self._error = self._error or OutputError("discarded")  # feeder skips the rest
-            if self._proc is not None:  # first, so a feeder blocked on the pipe gets EPIPE
-                with contextlib.suppress(OSError):
-                    self._proc.kill()
-            if self._thread is not None:
-                with contextlib.suppress(Exception):
-                    while True:
-                        self._queue.get_nowait()
-                self._stop_feeder()
             with contextlib.suppress(Exception):
                 self._close_process(kill=True)
         finally:
             self._proc = None
-            self._thread = None
+            self._pipe = None
             self._close_log()
             if self._tmp is not None:
                 forget_temp(self._tmp)

@@ -227,7 +227,7 @@ def render_frames(scene: Scene, params: Params, frames: Sequence[TraceFrame],
     with Mp4Writer(Path(video), scene.fps * renderer.options.speed, renderer.size) as writer, \
             Progress(len(frames), f"render {scene.name}", enabled=progress) as bar:
         for fr in frames:
-            writer.append(renderer.render(fr, history))
+            writer.append(renderer.render_image(fr, history))
             history.append(fr)
             bar.update()
     return Path(video)
@@ -255,11 +255,11 @@ def _visual_sink(
         def sink(fr: TraceFrame) -> None:
             snap = snap_frame is not None and fr.frame == snap_frame
             if writer is not None or snap:  # a snapshot alone renders one frame, not the run
-                image = renderer.render(fr, history)
+                image = renderer.render_image(fr, history)
                 if writer is not None:
                     writer.append(image)
                 if snap:
-                    snapshot["image"] = image
+                    snapshot["image"] = np.asarray(image)
             history.append(fr)
 
         yield sink

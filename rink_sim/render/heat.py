@@ -1,0 +1,126 @@
+"""The density heatmap layer: φ of a frame (paper eqs. 21-29) blended over the static ice.
+
+φ (normalised by its peak, 256 levels) is resized bilinearly onto the pixels of its grid cells;
+each pixel then takes the colour of its level from the colormap (:func:`style.phi_colormap`) with
+the opacity of that level (:func:`style.phi_alpha`) times ``keep``: zero off the ice and under
+the markings, which so stay on top.
+
+Every step after the resize is per pixel, and the heatmap is laid onto the static background, so
+a pixel's result depends only on its level, its ``keep`` and the background's colour there. The
+heat box holds only a few dozen distinct (background colour, keep) pairs (ice, the house tint,
+the antialiased edges of the markings); :class:`HeatLayer` composites all 256 levels of each pair
+once, with the very Pillow operations the per-frame blend used (opacity lookup, multiply by
+``keep``, palette colours, masked paste), into a table. A frame is then the resize and one table
+lookup per pixel: the same pixels as blending every frame, at a fraction of the cost.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from PIL import Image, ImageChops
+
+from rink_sim.errors import ConfigError
+from rink_sim.render import style as st
+from rink_sim.render.geometry import PixelTransform
+
+if TYPE_CHECKING:
+    from controllers.geometry import GridLayout
+
+Box = tuple[int, int, int, int]
+
+
+class HeatLayer:
+    """The heatmap of one renderer: φ's grid mapped onto the frame, and the blend tables.
+
+    Args:
+        layout: the grid ``TraceFrame.phi`` lies on.
+        transform: rink -> frame pixels.
+        frame_width: the frame's width [px]; grid columns past it are never drawn.
+        keep: L image of the frame: 255 where the heatmap may show fully, 0 where never.
+    """
+
+    def __init__(self, layout: GridLayout, transform: PixelTransform, frame_width: int,
+                 keep: Image.Image) -> None:
+        self.layout = layout
+        # pixel edges of the grid's columns (left to right) and of its rows top to bottom, i.e.
+        # of the rows of phi[::-1]
+        x_lo, _, _, y_hi = layout.extent
+        h = layout.h
+        col = np.round(transform.to_px(np.column_stack(
+            [x_lo + h * np.arange(layout.nx + 1), np.zeros(layout.nx + 1)]))[:, 0])
+        row = np.round(transform.to_px(np.column_stack(
+            [np.zeros(layout.ny + 1), y_hi - h * np.arange(layout.ny + 1)]))[:, 1])
+        self.col_px, self.row_px = col.astype(int), row.astype(int)
+        self.box: Box = (int(self.col_px[0]), int(self.row_px[0]), int(self.col_px[-1]),
+                         int(self.row_px[-1]))
+        self.keep = keep.crop(self.box)
+        self.last_col = min(int(layout.nx), int(np.searchsorted(self.col_px, frame_width)))
+        self._lut = np.array(st.phi_colormap(), dtype=np.uint8).ravel().tolist()
+        self._alpha_lut = st.phi_alpha().tolist()
+        self._tables: dict[int, tuple[Image.Image, np.ndarray, np.ndarray]] = {}
+
+    def blend(self, background: Image.Image, level: Image.Image, keep: Image.Image) -> None:
+        """Blend the colours of ``level`` (L, colormap index per pixel) over ``background`` in
+        place, with the opacity of each level times ``keep`` (all three the same size)."""
+        alpha = ImageChops.multiply(level.point(self._alpha_lut), keep)
+        colours = level.copy()
+        colours.putpalette(self._lut)
+        background.paste(colours.convert("RGB"), (0, 0), alpha)
+
+    def paste(self, img: Image.Image, phi: np.ndarray, background: Image.Image) -> None:
+        """Blend φ over ``img``, a fresh copy of ``background`` (a static layer of the frame)."""
+        if phi.shape != self.layout.shape:
+            raise ConfigError(
+                f"render: TraceFrame.phi has shape {phi.shape}; the renderer expects the density "
+                f"grid's {self.layout.shape} (pass grid=params.grid or phi_layout to Renderer)"
+            )
+        peak = float(phi.max())
+        if not np.isfinite(peak):  # tolerate NaN / inf cells: they show as no density
+            phi = np.where(np.isfinite(phi), phi, 0.0)
+            peak = float(phi.max())
+        if not peak > 0:
+            return
+        idx = (np.clip(phi[::-1], 0.0, peak) * (255.0 / peak)).astype(np.uint8)
+        # only the cells that show, plus one zero cell around them for the bilinear fade
+        rows, cols = np.flatnonzero(idx.any(axis=1)), np.flatnonzero(idx.any(axis=0))
+        r0, r1 = max(0, rows[0] - 1), min(idx.shape[0], rows[-1] + 2)
+        c0, c1 = max(0, cols[0] - 1), min(idx.shape[1], cols[-1] + 2, self.last_col)
+        box = (int(self.col_px[c0]), int(self.row_px[r0]), int(self.col_px[c1]),
+               int(self.row_px[r1]))
+        if box[2] <= box[0] or box[3] <= box[1]:
+            return
+        big = Image.fromarray(np.ascontiguousarray(idx[r0:r1, c0:c1]), "L").resize(
+            (box[2] - box[0], box[3] - box[1]), Image.Resampling.BILINEAR)
+        _, codes, table = self._table(background)
+        ox, oy = self.box[:2]
+        level = np.asarray(big)
+        where = codes[box[1] - oy:box[3] - oy, box[0] - ox:box[2] - ox]
+        rgbx = table.take(where + level, mode="clip")  # (h, w) packed R, G, B, X bytes
+        img.paste(Image.frombytes("RGB", big.size, rgbx, "raw", "RGBX"), box[:2])
+
+    def _table(self, background: Image.Image) -> tuple[Image.Image, np.ndarray, np.ndarray]:
+        """For ``background``: each heat-box pixel's code (256 x its (colour, keep) pair) and the
+        blended colour of every (pair, level) as packed RGBX (a uint32 per entry)."""
+        cached = self._tables.get(id(background))
+        if cached is not None and cached[0] is background:
+            return cached
+        bg = np.asarray(background.crop(self.box)).reshape(-1, 3).astype(np.uint32)
+        keep = np.asarray(self.keep).ravel().astype(np.uint32)
+        pair = (bg[:, 0] << 24) | (bg[:, 1] << 16) | (bg[:, 2] << 8) | keep
+        pairs, which = np.unique(pair, return_inverse=True)
+        n = len(pairs)
+        # every pair at every level, laid out in one row: pair k's levels are entries 256k..
+        level = np.tile(np.arange(256, dtype=np.uint8), n)[None, :]
+        colour = np.stack([(np.repeat(pairs, 256) >> s) & 255 for s in (24, 16, 8)], axis=-1)
+        strip = Image.fromarray(colour.astype(np.uint8)[None, :, :], "RGB")
+        self.blend(strip, Image.fromarray(level, "L"),
+                   Image.fromarray((np.repeat(pairs, 256) & 255).astype(np.uint8)[None, :], "L"))
+        rgbx = np.full((n * 256, 4), 255, dtype=np.uint8)
+        rgbx[:, :3] = np.asarray(strip)[0]
+        # intp: numpy's take converts other index types first
+        codes = which.reshape(self.keep.height, self.keep.width).astype(np.intp) * 256
+        entry = (background, codes, rgbx.view(np.uint32).ravel())
+        self._tables[id(background)] = entry
+        return entry
