@@ -1,55 +1,54 @@
-"""Render throughput and real-time factor of the coaching video (issue: "Coaching-review video").
+"""Render + encode throughput and the real-time factor of ``run --scene finland`` with its video:
+this tree against a baseline revision, measured in the same run (issue 12: >= 4x real time).
 
-A 30 s scene at 30 fps (900 frames, five attackers, five defenders, recorded "ghost" defenders, a
-puck, two pass-cut pairs, the density φ on the controller's grid) is synthesised with seeded smooth
-random motion, so the figures do not depend on the physics or the controller. φ comes from the real
-``controllers.density.DensityGrid``. Every figure is measured in this run; the ratios compare
-configurations measured back to back on the same machine:
+The baseline (``--baseline REV``, default :data:`BASELINE_REV`, main before the render speed
+work) is extracted with ``git archive`` into a temporary folder. Every measurement runs as a
+separate process with ``PYTHONPATH`` pointing at one tree or the other, the two trees interleaved:
 
-* render + H.264 encoding into an MP4 (ffmpeg in its own process), default options (1280 px,
-  heatmap on) — the real-time factor;
-* render only, heatmap on and off;
-* render + encode with the x264 preset ``veryfast`` (a third of the file size);
-* render + encode with the dynamic layer drawn at 2× and shrunk (``antialias=True``);
-* a baseline that rebuilds the static layers (rink, house, bars) for every frame, i.e. what caching
-  them saves;
-* the defensive-zone view (``view="zone"``: 3/4 of the width, about square, players 1.75x
-  larger, the recorded killers linked to their matched defenders with placed distance labels, the
-  goalie) with and without encoding — the review video's real-time factor (target >= 3x).
+* **render + encode**: a synthetic 30 fps scene (``--seconds``; five attackers, five defenders,
+  recorded "ghost" defenders, a goalie, a puck, two pass-cut pairs, the density φ from the real
+  ``controllers.density.DensityGrid``; seeded smooth random motion, so the figures do not depend
+  on the physics) drawn and encoded into an MP4 as ``run`` does (ffmpeg in its own process), in
+  the full view (1280 px) and the zone view, and drawn without encoding;
+* **end to end**: ``python -m rink_sim run --scene finland`` (24 s of play: simulation, trace,
+  MP4, metrics; the whole process), in the full view (finland's default) and with
+  ``--view zone``; the issue's goal is >= 4x real time.
 
-Besides wall-clock frames/s, each row gives the CPU time per frame of this process (drawing, plus
-the feeder thread's pipe writes) and of ffmpeg, and the real-time factor that CPU cost allows on 2
-idle cores — the machine is shared, so wall-clock figures move with other people's jobs.
+Each row gives wall-clock frames/s (or the real-time factor), the CPU time of the Python process
+and of ffmpeg, and what that CPU cost allows on 2 idle cores: the machine is shared, so wall-clock
+figures move with other people's jobs and CPU time moves less. The benchmark also checks that
+nothing visible changed: the rendered frames of both trees (a SHA-1 per frame), the finland
+traces (the simulation must not change) and the finland MP4 files are compared byte for byte.
 
-Run: ``.venv/bin/python benchmarks/bench_render.py`` (about a minute on 2 cores; ``--seconds 10``
-for a quicker look).
+Run: ``.venv/bin/python benchmarks/bench_render.py`` (a few minutes on 2 cores;
+``--seconds 10`` for a quicker look, ``--repeat 3`` for the best of three).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import hashlib
+import json
 import os
 import resource
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from controllers.command import Command
-from controllers.density import DensityGrid
-from controllers.params import Params
-from rink_sim.render.overlay import draw_bars
-from rink_sim.render.renderer import Renderer, RenderOptions
-from rink_sim.render.rink import build_static_layers
-from rink_sim.render.video import Mp4Writer
-from rink_sim.sim.frames import TraceFrame
-from rink_sim.sim.rink import Rink
-
+ROOT = Path(__file__).resolve().parent.parent
+BASELINE_REV = "31ce106"
+"""main before the render speed work."""
 FPS = 30.0
+FINLAND_PLAY = 24.0
+"""Seconds of play in the built-in finland scene (721 frames at 30 fps)."""
 
 
 def smooth_paths(rng: np.random.Generator, n: int, frames: int, lo: np.ndarray, hi: np.ndarray,
@@ -72,12 +71,16 @@ def smooth_paths(rng: np.random.Generator, n: int, frames: int, lo: np.ndarray, 
     return pos, vel
 
 
-def synthetic_frames(rink: Rink, seconds: float, seed: int = 7) -> Iterator[TraceFrame]:
+def synthetic_frames(rink: Any, seconds: float, seed: int = 7) -> Iterator[Any]:
     """Frames of a synthetic attack in the left zone with defenders trailing goal-side."""
+    from controllers.command import Command
+    from controllers.density import DensityGrid
+    from controllers.params import Params
+    from rink_sim.sim.frames import TraceFrame
+
     rng = np.random.default_rng(seed)
     n_frames = int(round(seconds * FPS))
-    prm = Params()
-    grid = DensityGrid(rink.outline, prm, rink.density_geometry())
+    grid = DensityGrid(rink.outline, Params(), rink.density_geometry())
     att, att_vel = smooth_paths(rng, 5, n_frames, np.array([3.0, 4.0]),
                                 np.array([rink.half_x - 2, rink.width - 4]), FPS)
     goal = np.array(rink.goal_point)
@@ -104,124 +107,167 @@ def synthetic_frames(rink: Rink, seconds: float, seed: int = 7) -> Iterator[Trac
         )
 
 
-@dataclass(frozen=True)
-class Result:
-    """One configuration: wall-clock frames/s and CPU per frame of this process and of ffmpeg."""
+# --------------------------------------------------------------------------- worker (one tree)
+def _render_pass(renderer: Any, frames: list[Any], out: Path | None) -> dict[str, Any]:
+    """Render (and encode when ``out`` is given) ``frames`` with trails, as ``run`` does."""
+    from rink_sim.render.video import Mp4Writer
 
-    name: str
-    fps: float
-    cpu_ms: float
-    ffmpeg_ms: float
-
-    def idle_fps(self, cores: int = 2) -> float:
-        """Frames/s this CPU cost allows on ``cores`` idle cores (one Python thread, one ffmpeg)."""
-        per_frame = max(self.cpu_ms, (self.cpu_ms + self.ffmpeg_ms) / cores)
-        return 1e3 / per_frame
-
-
-def run(name: str, frames: list[TraceFrame], renderer: Renderer, out: Path | None,
-        rebuild_static: bool = False, preset: str | None = None) -> Result:
-    """Render (and encode when ``out`` is given) ``frames`` as the CLI does, with trails."""
-    keep = int(round(renderer.options.trail_seconds * FPS))
-    history: list[TraceFrame] = []
+    draw = getattr(renderer, "render_image", renderer.render)  # the baseline has only render()
+    history = renderer.trail_history(FPS)
+    hashes = []
     children0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu0, start = time.process_time(), time.perf_counter()
     with contextlib.ExitStack() as stack:
-        writer = None
-        if out is not None:  # preset None: the writer's default
-            mp4 = Mp4Writer(out, FPS, renderer.size) if preset is None else \
-                Mp4Writer(out, FPS, renderer.size, preset=preset)
-            writer = stack.enter_context(mp4)
+        writer = stack.enter_context(Mp4Writer(out, FPS, renderer.size)) if out else None
         for fr in frames:
-            if rebuild_static:  # the baseline: no cached static layers
-                renderer._static = build_static_layers(renderer.rink, renderer.layout,
-                                                       renderer._in_house, renderer.options.house)
-                base = renderer._static.full.copy()
-                draw_bars(base, renderer.layout, renderer.options, renderer.scene_name,
-                          renderer.p, True)
-                renderer._backgrounds = {True: base}
-            image = renderer.render(fr, history)
+            image = draw(fr, history)
             if writer is not None:
                 writer.append(image)
+            else:
+                hashes.append(hashlib.sha1(np.asarray(image).tobytes()).hexdigest())
             history.append(fr)
-            if len(history) > keep:
-                del history[0]
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu0
     children1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     ffmpeg = (children1.ru_utime + children1.ru_stime) - (children0.ru_utime + children0.ru_stime)
     n = len(frames)
-    return Result(name, n / wall, cpu / n * 1e3, ffmpeg / n * 1e3)
+    return {"fps": n / wall, "cpu_ms": cpu / n * 1e3, "ffmpeg_ms": ffmpeg / n * 1e3,
+            "hashes": hashes}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=30.0, help="scene length [s] (default 30)")
-    ap.add_argument("--width", type=int, default=1280, help="frame width [px] (default 1280)")
-    args = ap.parse_args()
+def worker(seconds: float, width: int) -> None:
+    """Measure this interpreter's tree (``PYTHONPATH``); print the results as one JSON line."""
+    from rink_sim.render.renderer import Renderer, RenderOptions
+    from rink_sim.sim.rink import Rink
+
     rink = Rink.from_preset("paper")
-    geometry = rink.density_geometry()
+    frames = list(synthetic_frames(rink, seconds))
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory(prefix="bench_render_") as tmp:
+        for view in ("full", "zone"):
+            t0 = time.perf_counter()
+            renderer = Renderer(rink, RenderOptions(width=width, view=view),
+                                scene_name="synthetic", p=2.0, geometry=rink.density_geometry(),
+                                real_ids=("FIN-4", "FIN-12", "FIN-88", "FIN-track7", "FIN-21"))
+            setup = time.perf_counter() - t0
+            renderer.render(frames[0], [])  # not timed: lazy imports and per-renderer caches
+            enc = _render_pass(renderer, frames, Path(tmp) / f"{view}.mp4")
+            only = _render_pass(renderer, frames, None)
+            out[view] = {"setup_s": setup, "size": list(renderer.size), "encode": enc,
+                         "render": only}
+    print(json.dumps(out))
 
-    t0 = time.perf_counter()
-    frames = list(synthetic_frames(rink, args.seconds))
-    synth = (time.perf_counter() - t0) / len(frames)
-    opts = RenderOptions(width=args.width)
 
-    def renderer(o: RenderOptions) -> Renderer:
-        return Renderer(rink, o, scene_name="synthetic", p=2.0, geometry=geometry,
-                        real_ids=("FIN-4", "FIN-12", "FIN-88", "FIN-track7", "FIN-21"))
+# --------------------------------------------------------------------------- driver
+@dataclass(frozen=True)
+class Timing:
+    wall: float
+    cpu: float
 
-    t0 = time.perf_counter()
-    default = renderer(opts)
-    setup = time.perf_counter() - t0
-    print(f"scene: {len(frames)} frames ({args.seconds:g} s at {FPS:g} fps), frame "
-          f"{default.size[0]}x{default.size[1]}, antialias={opts.antialias}; synthesis incl. phi "
-          f"{synth * 1e3:.2f} ms/frame (not timed); renderer set-up (static layers) {setup:.2f} s")
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start "
-          "(other processes share the cores: wall-clock figures move with them)")
 
-    rows: list[Result] = []
-    with tempfile.TemporaryDirectory() as tmp:
-        mp4 = Path(tmp) / "bench.mp4"
-        rows.append(run("render + encode, heatmap on (default)", frames, default, mp4))
-        size_mb = mp4.stat().st_size / 1e6
-        rows.append(run("render + encode, x264 preset veryfast", frames, default, mp4,
-                        preset="veryfast"))
-        size_small = mp4.stat().st_size / 1e6
-        rows.append(run("render only, heatmap on", frames, default, None))
-        rows.append(run("render only, heatmap off", frames,
-                        renderer(replace(opts, heatmap=False)), None))
-        rows.append(run("render + encode, antialias 2x", frames,
-                        renderer(replace(opts, antialias=True)), mp4))
-        zone = renderer(replace(opts, view="zone"))
-        rows.append(run(f"zone view {zone.size[0]}x{zone.size[1]}, render + encode", frames,
-                        zone, mp4))
-        rows.append(run("zone view, render only", frames, zone, None))
-        rows.append(run("zone view, heatmap off, render + encode", frames,
-                        renderer(replace(opts, view="zone", heatmap=False)), mp4))
-        sample = frames[: min(len(frames), 60)]
-        rows.append(run("render only, static layers rebuilt per frame", sample,
-                        renderer(opts), None, rebuild_static=True))
+def extract(rev: str, into: Path) -> Path:
+    """The files of ``rev`` (``git archive``) under ``into``."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into
 
-    ref = rows[0]
-    print(f"{'configuration':46s} {'frames/s':>8s} {'x real':>7s} {'vs dflt':>7s} "
-          f"{'py ms/f':>8s} {'ffmpeg ms/f':>11s} {'x real idle':>11s}")
-    for r in rows:
-        print(f"{r.name:46s} {r.fps:8.1f} {r.fps / FPS:7.2f} {r.fps / ref.fps:7.2f} "
-              f"{r.cpu_ms:8.2f} {r.ffmpeg_ms:11.2f} {r.idle_fps() / FPS:11.2f}")
-    print(f"MP4 size for {args.seconds:g} s: {size_mb:.1f} MB (default preset), "
-          f"{size_small:.1f} MB (veryfast)")
-    print(f"real-time factor, 1280 px, heatmap on, render + encode: {ref.fps / FPS:.2f}x measured "
-          f"wall clock, {ref.idle_fps() / FPS:.2f}x from its CPU cost on 2 idle cores "
-          f"(target >= 3x)")
-    zone_enc = rows[5]
-    print(f"real-time factor, zone view, render + encode: {zone_enc.fps / FPS:.2f}x measured wall "
-          f"clock, {zone_enc.idle_fps() / FPS:.2f}x from its CPU cost on 2 idle cores (target "
-          f">= 3x); {zone_enc.cpu_ms / ref.cpu_ms:.2f}x the full view's drawing CPU per frame")
-    render_on, render_off, aa, rebuilt = rows[2], rows[3], rows[4], rows[8]
-    print(f"caching the static layers: {render_on.fps / rebuilt.fps:.1f}x faster than rebuilding "
-          f"them; the heatmap costs {render_on.cpu_ms - render_off.cpu_ms:.2f} ms/frame; "
-          f"antialias 2x costs {aa.cpu_ms - ref.cpu_ms:.2f} ms/frame")
+
+def _env(tree: Path) -> dict[str, str]:
+    return dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
+
+
+def measure_tree(tree: Path, seconds: float, width: int) -> dict[str, Any]:
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--worker",
+                          "--seconds", str(seconds), "--width", str(width)],
+                         env=_env(tree), cwd=tree, check=True, capture_output=True, text=True)
+    return dict(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def run_finland(tree: Path, out: Path, view: str) -> Timing:
+    """One whole ``python -m rink_sim run --scene finland`` process (MP4, trace, metrics)."""
+    cmd = [sys.executable, "-m", "rink_sim", "run", "--scene", "finland", "-q", "--out",
+           str(out), "--view", view]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    subprocess.run(cmd, env=_env(tree), cwd=tree, check=True, stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return Timing(wall, cpu)
+
+
+def idle_fps(row: dict[str, Any], cores: int = 2) -> float:
+    """Frames/s this CPU cost allows on ``cores`` idle cores (the drawing runs on one core)."""
+    cpu, ff = row["cpu_ms"], row["ffmpeg_ms"]
+    return 1e3 / max(cpu, (cpu + ff) / cores)
+
+
+def same(a: Path, b: Path) -> str:
+    return "identical" if a.read_bytes() == b.read_bytes() else "DIFFER"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--baseline", default=BASELINE_REV, metavar="REV")
+    ap.add_argument("--seconds", type=float, default=20.0,
+                    help="synthetic scene length [s] (default 20)")
+    ap.add_argument("--width", type=int, default=1280, help="frame width [px] (default 1280)")
+    ap.add_argument("--repeat", type=int, default=1, metavar="N",
+                    help="best of N end-to-end runs per tree and view (default 1)")
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.worker:
+        worker(args.seconds, args.width)
+        return 0
+    with tempfile.TemporaryDirectory(prefix="bench_render_") as tmp_:
+        tmp = Path(tmp_)
+        (tmp / "base").mkdir()
+        trees = {"before": extract(args.baseline, (tmp / "base").resolve()), "after": ROOT}
+        print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start "
+              f"(other processes share the cores: wall-clock figures move with them)")
+        print(f"before = {args.baseline} (git archive), after = this tree; synthetic scene "
+              f"{args.seconds:g} s at {FPS:g} fps ({int(round(args.seconds * FPS))} frames)\n")
+        res = {label: measure_tree(tree, args.seconds, args.width)
+               for label, tree in trees.items()}
+        print(f"{'render (synthetic scene)':34s} {'':6s} {'frames/s':>8s} {'x real':>7s} "
+              f"{'py ms/f':>8s} {'ffmpeg ms/f':>11s} {'x real idle':>11s}")
+        for view in ("full", "zone"):
+            w, h = res["after"][view]["size"]
+            for kind, label in (("encode", "render + encode"), ("render", "render only")):
+                for tree in ("before", "after"):
+                    r = res[tree][view][kind]
+                    print(f"{f'{view} {w}x{h}, {label}':34s} {tree:6s} {r['fps']:8.1f} "
+                          f"{r['fps'] / FPS:7.2f} {r['cpu_ms']:8.2f} {r['ffmpeg_ms']:11.2f} "
+                          f"{idle_fps(r) / FPS:11.2f}")
+            b, a = res["before"][view], res["after"][view]
+            hb, ha = b["render"]["hashes"], a["render"]["hashes"]
+            diff = sum(x != y for x, y in zip(hb, ha, strict=True))
+            print(f"  {view}: render + encode {a['encode']['fps'] / b['encode']['fps']:.2f}x the "
+                  f"frames/s, drawing CPU {b['encode']['cpu_ms'] / a['encode']['cpu_ms']:.2f}x "
+                  f"less; renderer set-up {b['setup_s']:.2f} s -> {a['setup_s']:.2f} s; frames "
+                  f"{'identical' if diff == 0 else f'DIFFER in {diff}'} ({len(ha)} compared)")
+        print(f"\n{'run --scene finland (24 s of play)':34s} {'':6s} {'wall s':>8s} {'x real':>7s} "
+              f"{'cpu s':>8s}  (best of {args.repeat}; the whole process, ffmpeg included)")
+        for view in ("full", "zone"):
+            best: dict[str, Timing] = {}
+            for _ in range(args.repeat):
+                for label, tree in trees.items():
+                    (tmp / label).mkdir(exist_ok=True)
+                    t = run_finland(tree, tmp / label / f"finland_{view}.mp4", view)
+                    old = best.get(label)
+                    best[label] = t if old is None else Timing(min(old.wall, t.wall),
+                                                              min(old.cpu, t.cpu))
+            for label in trees:
+                t = best[label]
+                print(f"{f'{view} view, with video':34s} {label:6s} {t.wall:8.2f} "
+                      f"{FINLAND_PLAY / t.wall:7.2f} {t.cpu:8.2f}")
+            b, a = (tmp / "before" / f"finland_{view}", tmp / "after" / f"finland_{view}")
+            print(f"  {view}: {best['before'].wall / best['after'].wall:.2f}x faster wall, "
+                  f"{best['before'].cpu / best['after'].cpu:.2f}x less CPU; trace "
+                  f"{same(b.with_suffix('.trace.csv'), a.with_suffix('.trace.csv'))}, MP4 "
+                  f"{same(b.with_suffix('.mp4'), a.with_suffix('.mp4'))}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

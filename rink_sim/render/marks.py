@@ -145,18 +145,27 @@ def dashed(d: ImageDraw.ImageDraw, a: np.ndarray, b: np.ndarray, fill: tuple[int
         d.line([tuple(a + step * s0), tuple(a + step * s1)], fill=fill, width=width)
 
 
-def draw_heading(d: ImageDraw.ImageDraw, tf: PixelTransform, q: np.ndarray, heading: float,
-                 radius: float, colour: st.RGB) -> None:
-    """A wedge on the rim of the disc of radius ``radius`` px at ``q`` (world), pointing along
-    ``heading`` (world radians); nothing for a NaN heading."""
-    if not (np.isfinite(heading) and np.all(np.isfinite(q))):
+def draw_headings(d: ImageDraw.ImageDraw, tf: PixelTransform, pos: np.ndarray,
+                  headings: np.ndarray, radius: float, colours: Sequence[st.RGB]) -> None:
+    """For each player a wedge on the rim of its disc (radius ``radius`` px) at ``pos[i]``
+    (world), pointing along ``headings[i]`` (world radians), in ``colours[i]``; nothing for a NaN
+    heading or position. Extra positions or headings (unequal lengths) are ignored."""
+    q = np.asarray(pos, float).reshape(-1, 2)
+    h = np.asarray(headings, float).ravel()
+    n = min(len(q), len(h), len(colours))
+    q, h = q[:n], h[:n]
+    ok = np.isfinite(h) & np.all(np.isfinite(q), axis=1)
+    if not ok.any():
         return
-    c = tf.to_px(np.asarray(q, float))
-    ahead = tf.to_px(np.asarray(q, float) + np.array([np.cos(heading), np.sin(heading)]))
-    e = np.asarray(ahead, float) - c
-    e /= max(float(np.hypot(*e)), 1e-9)
-    side = np.array([-e[1], e[0]])
+    q, h = q[ok], h[ok]
+    c = tf.to_px(q)
+    ahead = tf.to_px(q + np.column_stack([np.cos(h), np.sin(h)]))
+    e = ahead - c
+    e /= np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-9)[:, None]
+    side = np.column_stack([-e[:, 1], e[:, 0]])
     tip = c + e * radius * 1.75
-    base = [c + radius * (e * np.cos(0.5) + s * side * np.sin(0.5)) for s in (1.0, -1.0)]
-    pts = [tuple(tip.tolist()), tuple(base[0].tolist()), tuple(base[1].tolist())]
-    d.polygon(pts, fill=(*colour, 255), outline=(255, 255, 255, 255))
+    cos, sin = np.cos(0.5), np.sin(0.5)
+    left, right = (c + radius * (e * cos + s * side * sin) for s in (1.0, -1.0))
+    for k, i in enumerate(np.flatnonzero(ok)):
+        pts = [tuple(tip[k].tolist()), tuple(left[k].tolist()), tuple(right[k].tolist())]
+        d.polygon(pts, fill=(*colours[i], 255), outline=(255, 255, 255, 255))

@@ -183,6 +183,8 @@ class Renderer:
         def_pos = np.asarray(fr.def_pos, dtype=float).reshape(-1, 2)
         att_pos = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2)
         att_ok = np.all(np.isfinite(att_pos), axis=1)
+        def_ok = np.all(np.isfinite(def_pos), axis=1)
+        def_px, att_px = tf.to_px(def_pos), tf.to_px(att_pos)  # every player at once
         holder = fr.attacker_ids.index(fr.puck_holder) \
             if fr.puck_holder in fr.attacker_ids else None
         if holder is not None and not att_ok[holder]:
@@ -212,41 +214,43 @@ class Renderer:
                 pairs = lk.match_pairs(def_pos, ghosts)
                 if pairs:
                     self._draw_links(d, tf, u, def_pos, ghosts, pairs)
-            for k, q in enumerate(ghosts):
-                if np.all(np.isfinite(q)):
-                    label = self._real_labels.get(self._real_ids[k], "") \
-                        if k < len(self._real_ids) else ""
-                    self._player(canvas, tf, q, "ghost", label)
+            ghost_px = tf.to_px(ghosts)
+            for k in np.flatnonzero(np.all(np.isfinite(ghosts), axis=1)):
+                label = self._real_labels.get(self._real_ids[k], "") \
+                    if k < len(self._real_ids) else ""
+                self._player(canvas, ghost_px[k], "ghost", label)
 
         if opts.arrows:
             vel_d = np.asarray(fr.def_vel, dtype=float).reshape(-1, 2)
             vel_a = np.asarray(fr.att_vel, dtype=float).reshape(-1, 2)
-            for pos, vel, team in ((def_pos, vel_d, "def"), (att_pos, vel_a, "att")):
-                for i, (q, v) in enumerate(zip(pos, vel, strict=True)):
-                    if np.all(np.isfinite(q)) and np.all(np.isfinite(v)):
-                        col = st.DEFENDER if team == "def" else \
-                            st.PUCK_HOLDER if i == holder else st.ATTACKER
-                        a, b = tf.to_px(np.array([q, q + v * opts.arrow_seconds]))
-                        marks.draw_arrow(d, a, b, self._radius, u, col)
+            for pos, px, vel, team in ((def_pos, def_px, vel_d, "def"),
+                                       (att_pos, att_px, vel_a, "att")):
+                if len(pos) != len(vel):
+                    raise ValueError(f"frame {fr.frame}: {len(pos)} positions, {len(vel)} "
+                                     "velocities")
+                ends = tf.to_px(pos + vel * opts.arrow_seconds)
+                ok = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(vel), axis=1)
+                for i in np.flatnonzero(ok):
+                    col = st.DEFENDER if team == "def" else \
+                        st.PUCK_HOLDER if i == holder else st.ATTACKER
+                    marks.draw_arrow(d, px[i], ends[i], self._radius, u, col)
 
         # the puck under the players: hidden while carried (the holder is orange), seen in flight
         if fr.puck is not None and np.all(np.isfinite(fr.puck)):
             self._sprites["puck"].paste(canvas, tuple(tf.to_px(np.asarray(fr.puck, dtype=float))))
 
         if opts.goalie and fr.goalie is not None and np.all(np.isfinite(fr.goalie)):
-            self._player(canvas, tf, np.asarray(fr.goalie, dtype=float), "goalie", "G")
+            self._player(canvas, tf.to_px(np.asarray(fr.goalie, dtype=float)), "goalie", "G")
         labels = self._att_labels.get(fr.attacker_ids)
         if labels is None:
             labels = self._att_labels[fr.attacker_ids] = lk.short_labels(fr.attacker_ids)
-        for i, q in enumerate(att_pos):
-            if att_ok[i]:
-                key = "puck_holder" if i == holder else "att"
-                self._player(canvas, tf, q, key, labels[fr.attacker_ids[i]])
-        for i, q in enumerate(def_pos):
-            if np.all(np.isfinite(q)):
-                if opts.passcut and holder is not None and fr.passcut_target[i] is not None:
-                    self._sprites["halo"].paste(canvas, tuple(tf.to_px(q)))  # cutting a lane
-                self._player(canvas, tf, q, "def", fr.defender_ids[i])
+        for i in np.flatnonzero(att_ok):
+            key = "puck_holder" if i == holder else "att"
+            self._player(canvas, att_px[i], key, labels[fr.attacker_ids[i]])
+        for i in np.flatnonzero(def_ok):
+            if opts.passcut and holder is not None and fr.passcut_target[i] is not None:
+                self._sprites["halo"].paste(canvas, tuple(def_px[i]))  # cutting a lane
+            self._player(canvas, def_px[i], "def", fr.defender_ids[i])
         if opts.headings:
             self._draw_headings(d, tf, fr, def_pos, att_pos, ghosts, holder)
         if pairs:
@@ -260,14 +264,13 @@ class Renderer:
         r = self._radius
         dh = (np.asarray(fr.def_heading, float) if fr.def_heading is not None
               else velocity_heading(fr.def_vel))
-        for q, h in zip(def_pos, dh, strict=True):
-            marks.draw_heading(d, tf, q, float(h), r, st.DEFENDER)
-        for i, (q, h) in enumerate(zip(att_pos, velocity_heading(fr.att_vel), strict=True)):
-            marks.draw_heading(d, tf, q, float(h), r,
-                               st.PUCK_HOLDER if i == holder else st.ATTACKER)
+        marks.draw_headings(d, tf, def_pos, dh, r, [st.DEFENDER] * len(def_pos))
+        marks.draw_headings(d, tf, att_pos, velocity_heading(fr.att_vel), r,
+                            [st.PUCK_HOLDER if i == holder else st.ATTACKER
+                             for i in range(len(att_pos))])
         if len(ghosts) and fr.real_def_heading is not None:
-            for q, h in zip(ghosts, np.asarray(fr.real_def_heading, float), strict=False):
-                marks.draw_heading(d, tf, q, float(h), r, st.GHOST)
+            marks.draw_headings(d, tf, ghosts, np.asarray(fr.real_def_heading, float), r,
+                                [st.GHOST] * len(ghosts))
 
     def _draw_links(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float,
                     def_pos: np.ndarray, ghosts: np.ndarray, pairs: list[lk.Link]) -> None:
@@ -310,10 +313,9 @@ class Renderer:
             if box is not None:
                 sprite.paste(canvas, ((box[0] + box[2]) / 2, (box[1] + box[3]) / 2))
 
-    def _player(self, canvas: Image.Image, tf: PixelTransform, q: np.ndarray, key: str,
-                label: str) -> None:
-        """Paste the player's disc (with its id, pre-rendered once per player) centred on ``q``."""
-        c = tf.to_px(q)
+    def _player(self, canvas: Image.Image, c: np.ndarray, key: str, label: str) -> None:
+        """Paste the player's disc (with its id, pre-rendered once per player) centred on the
+        pixel ``c``."""
         if not self.options.ids or not label:
             self._sprites[key].paste(canvas, (c[0], c[1]))
             return
