@@ -1,0 +1,183 @@
+"""The render speed work keeps every pixel: the heatmap's blend table against blending each pixel,
+the bounded house mask against the whole-half one, frames written from Pillow's memory against
+their bytes, and a stalled encoder that still lets a signal through."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image, ImageChops
+
+from controllers.density import DensityGrid
+from controllers.params import Params
+from rink_sim.errors import ConfigError
+from rink_sim.render import style as st
+from rink_sim.render.geometry import density_layout
+from rink_sim.render.pipe import FramePipe
+from rink_sim.render.renderer import Renderer, RenderOptions
+from rink_sim.render.rink import build_static_layers
+from rink_sim.render.video import Mp4Writer
+from rink_sim.sim.rink import Rink, RinkPreset
+
+
+def blend_each_pixel(renderer: Renderer, background: Image.Image, phi: np.ndarray
+                     ) -> np.ndarray:
+    """The heatmap composited the direct way (the renderer's former per-frame code): φ's levels
+    resized over the box of the cells that show, opacity lookup times ``keep``, colormap, masked
+    paste onto a copy of the background."""
+    heat = renderer._heat
+    img = background.copy()
+    phi = np.where(np.isfinite(phi), phi, 0.0)
+    peak = float(phi.max())
+    idx = (np.clip(phi[::-1], 0.0, peak) * (255.0 / peak)).astype(np.uint8)
+    rows, cols = np.flatnonzero(idx.any(axis=1)), np.flatnonzero(idx.any(axis=0))
+    r0, r1 = max(0, rows[0] - 1), min(idx.shape[0], rows[-1] + 2)
+    c0, c1 = max(0, cols[0] - 1), min(idx.shape[1], cols[-1] + 2, heat.last_col)
+    box = (int(heat.col_px[c0]), int(heat.row_px[r0]), int(heat.col_px[c1]),
+           int(heat.row_px[r1]))
+    big = Image.fromarray(np.ascontiguousarray(idx[r0:r1, c0:c1]), "L").resize(
+        (box[2] - box[0], box[3] - box[1]), Image.Resampling.BILINEAR)
+    ox, oy = heat.box[:2]
+    keep = heat.keep.crop((box[0] - ox, box[1] - oy, box[2] - ox, box[3] - oy))
+    alpha = ImageChops.multiply(big.point(st.phi_alpha().tolist()), keep)
+    big.putpalette(np.array(st.phi_colormap(), dtype=np.uint8).ravel().tolist())
+    img.paste(big.convert("RGB"), box, alpha)
+    return np.asarray(img)
+
+
+@pytest.mark.parametrize("view", ["full", "zone"])
+def test_heatmap_table_gives_the_pixels_of_blending_each_pixel(view):
+    rink = Rink.from_preset("paper")
+    geom = rink.density_geometry()
+    r = Renderer(rink, RenderOptions(width=640, view=view), geometry=geom)
+    grid = DensityGrid(rink.outline, Params(), geom)
+    rng = np.random.default_rng(3)
+    background = r._background(False, False)
+    for k in range(4):
+        att = np.column_stack([rng.uniform(2, rink.half_x, 5), rng.uniform(2, rink.width - 2, 5)])
+        phi = np.array(grid.phi(att, rng.normal(0, 2, (5, 2)), k % 5), dtype=float)
+        if k == 3:  # NaN cells show as no density
+            phi[::7, ::5] = np.nan
+        img = background.copy()
+        r._heat.paste(img, phi, background)
+        assert np.array_equal(np.asarray(img), blend_each_pixel(r, background, phi))
+
+
+def test_heatmap_of_the_wrong_shape_names_both_shapes():
+    rink = Rink.from_preset("paper")
+    r = Renderer(rink, RenderOptions(width=320), geometry=rink.density_geometry())
+    img = r._background(False, False).copy()
+    with pytest.raises(ConfigError, match=r"shape \(3, 4\).*expects.*\(300, 300\)"):
+        r._heat.paste(img, np.ones((3, 4)), r._background(False, False))
+
+
+@pytest.mark.parametrize("preset", list(RinkPreset))
+def test_house_mask_tested_in_its_circle_gives_the_same_layers(preset):
+    rink = Rink.from_preset(preset)
+    geom = rink.density_geometry()
+    r = Renderer(rink, RenderOptions(width=480), geometry=geom)
+    (hx, hy), hr = geom.house_centre, geom.house_radius
+    bounded = build_static_layers(rink, r.layout, geom.in_house, True, (hx - hr, hx + hr,
+                                                                        hy - hr, hy + hr))
+    whole = build_static_layers(rink, r.layout, geom.in_house, True, None)
+    for name in ("plain", "full", "marks_alpha", "ice_mask"):
+        assert np.array_equal(np.asarray(getattr(bounded, name)),
+                              np.asarray(getattr(whole, name))), name
+    assert np.asarray(whole.plain).std() > 0  # the house is there to compare
+
+
+@pytest.mark.parametrize("grid", [0.1, 0.25, 0.4])
+@pytest.mark.parametrize("preset", list(RinkPreset))
+def test_density_layout_is_the_density_grids_layout(preset, grid):
+    rink = Rink.from_preset(preset)
+    geom = rink.density_geometry()
+    assert density_layout(rink, geom, grid) == DensityGrid(rink.outline, Params(grid=grid),
+                                                           geom).layout
+
+
+def _received(chunks: list[Image.Image], capacity: int | None) -> str:
+    """SHA-1 of what a child process reads from a :class:`FramePipe` fed ``chunks``."""
+    child = subprocess.Popen([sys.executable, "-c", "import hashlib, sys; "
+                              "print(hashlib.sha1(sys.stdin.buffer.read()).hexdigest())"],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    assert child.stdin is not None and child.stdout is not None
+    pipe = FramePipe(child.stdin)
+    if pipe.capacity is not None:
+        pipe.capacity = capacity if capacity is not None else None
+    for im in chunks:
+        pipe.write_image(im)
+    child.stdin.close()
+    digest = child.stdout.read().decode().strip()
+    child.wait()
+    return digest
+
+
+@pytest.mark.parametrize("capacity", [1 << 20, 9000, None])
+def test_frames_go_through_the_pipe_byte_for_byte(capacity):
+    rng = np.random.default_rng(1)
+    frames = [Image.fromarray(rng.integers(0, 256, (90, 160, 3), dtype=np.uint8), "RGB")
+              for _ in range(7)]
+    want = hashlib.sha1(b"".join(im.tobytes() for im in frames)).hexdigest()
+    assert _received(frames, capacity) == want
+
+
+@pytest.mark.skipif(not hasattr(signal, "setitimer"), reason="needs setitimer")
+def test_a_signal_gets_through_while_the_encoder_stalls():
+    """Nobody reads the pipe: the writer waits for room, interruptibly, instead of blocking in a
+    write with the signals held back."""
+    read_fd, write_fd = os.pipe()
+
+    class Alarm(Exception):
+        pass
+
+    def ring(signum, frame):
+        raise Alarm
+
+    old = signal.signal(signal.SIGALRM, ring)
+    stream = os.fdopen(write_fd, "wb")
+    try:
+        pipe = FramePipe(stream)
+        if pipe.capacity is None:
+            pytest.skip("the pipe's fill level cannot be read here")
+        frame = Image.new("RGB", (1280, 720), (9, 9, 9))
+        signal.setitimer(signal.ITIMER_REAL, 0.3)
+        start = time.perf_counter()
+        with pytest.raises(Alarm):
+            for _ in range(10):  # ~27 MB into a pipe of at most a few MB
+                pipe.write_image(frame)
+        assert time.perf_counter() - start < 5
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+        stream.close()
+        os.close(read_fd)
+
+
+def test_an_image_and_its_array_make_the_same_mp4(tmp_path: Path):
+    rink = Rink.from_preset("paper")
+    r = Renderer(rink, RenderOptions(width=320), geometry=rink.density_geometry())
+    frames = [r._background(False, False).copy() for _ in range(3)]
+    for k, im in enumerate(frames):
+        im.paste((200, 30 * k, 40), (10 * k, 60, 10 * k + 40, 100))
+    for name, as_array in (("image.mp4", False), ("array.mp4", True)):
+        with Mp4Writer(tmp_path / name, 10, r.size) as w:
+            for im in frames:
+                w.append(np.asarray(im) if as_array else im)
+    assert (tmp_path / "image.mp4").read_bytes() == (tmp_path / "array.mp4").read_bytes()
+
+
+def test_a_wrong_image_is_refused_naming_the_frame(tmp_path: Path):
+    with Mp4Writer(tmp_path / "v.mp4", 10, (64, 48)) as w:
+        w.append(Image.new("RGB", (64, 48)))
+        with pytest.raises(ConfigError, match=r"frame 1 is a 64x32 RGB image; allowed 64x48"):
+            w.append(Image.new("RGB", (64, 32)))
+        with pytest.raises(ConfigError, match=r"frame 1 is a 64x48 L image"):
+            w.append(Image.new("L", (64, 48)))
