@@ -166,6 +166,6 @@ def draw_headings(d: ImageDraw.ImageDraw, tf: PixelTransform, pos: np.ndarray,
     tip = c + e * radius * 1.75
     cos, sin = np.cos(0.5), np.sin(0.5)
     left, right = (c + radius * (e * cos + s * side * sin) for s in (1.0, -1.0))
-    for k, i in enumerate(np.flatnonzero(ok)):
+    for k, i in enumerate(np.flatnonzero(ok).tolist()):
         pts = [tuple(tip[k].tolist()), tuple(left[k].tolist()), tuple(right[k].tolist())]
         d.polygon(pts, fill=(*colours[i], 255), outline=(255, 255, 255, 255))

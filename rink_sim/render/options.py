@@ -27,7 +27,7 @@ class RenderOptions:
         ids: write the player ids.
         legend: draw the legend bar.
         antialias: draw the dynamic layer (lines, arrows, players) at 2× and shrink it: smoother
-            diagonal lines, but about 2× the drawing time (``benchmarks/bench_render.py``); the
+            diagonal lines, but about 2× the drawing time; the
             static layers, discs and text are antialiased either way.
         lane_min_width: the drawn CBF ellipse is at least this wide [m]; the paper's d = 0.01 m
             would be invisible.

@@ -6,13 +6,16 @@ The writes happen on the thread that draws, so no second Python thread competes 
 feeder thread did, and every hand-over of the GIL stalled the simulation's next pymunk call by a
 scheduler time slice on a busy machine.
 
-Pillow's direct write does not resume a write cut short by a signal, so each write runs with
-SIGINT/SIGTERM/SIGHUP held back (:func:`rink_sim.interrupts.masked`), and only once the pipe has
-room for all of it (the pipe's fill level, ``FIONREAD``, against its size): a held-back write
-never blocks, so a Ctrl-C is delivered within one write, however slow ffmpeg is. While the
-pipe is full the writer sleeps in short, interruptible steps. Where the pipe's size or fill level
-cannot be read (not Linux), each frame is packed into bytes and written by Python's file object,
-which retries after signals itself.
+The writes never block: a frame is written in bands of rows, each only once the pipe has room for
+all of it (the pipe's fill level, ``FIONREAD``, against its size), and what does not fit yet
+waits in a backlog of at most :data:`BACKLOG` frames that the next frames' calls keep draining,
+so drawing and encoding overlap as they did with a feeder thread's queue. Only a full backlog
+(ffmpeg behind by that many frames) or the final flush waits, in short sleeps that a signal
+interrupts. Pillow's direct write does not resume a write cut short by a signal, so each band is
+written with SIGINT/SIGTERM/SIGHUP held back (:func:`rink_sim.interrupts.masked`); as the write
+cannot block, a Ctrl-C is delivered within one band however slow ffmpeg is. Where the pipe's size
+or fill level cannot be read (not Linux), each frame is packed into bytes and written by Python's
+file object, which retries after signals itself.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from __future__ import annotations
 import array
 import contextlib
 import time
+from collections import deque
 from typing import IO
 
 from PIL import Image
@@ -37,36 +41,61 @@ PIPE_BYTES = 1 << 20
 """The pipe to ffmpeg is grown to this where allowed (Linux's limit for a process without
 privileges): a 1280x720 frame then goes through in three writes instead of 43."""
 
+BACKLOG = 4
+"""Frames that may wait for room in the pipe before drawing waits for ffmpeg."""
+
 WAIT_S = 0.0005
 """How long the writer sleeps while the pipe has no room for the next band [s]."""
 
 
 class FramePipe:
-    """The write end of the pipe to ffmpeg (``stream``, a binary file object)."""
+    """The write end of the pipe to ffmpeg (``stream``, a binary file object).
+
+    Images handed to :meth:`write_image` must not change until :meth:`flush` returns (the
+    renderer draws every frame on a new image).
+    """
 
     def __init__(self, stream: IO[bytes]) -> None:
         self.stream = stream
         self.fd = stream.fileno()
         self.capacity = _grow(self.fd)
+        self._backlog: deque[tuple[Image.Image, int]] = deque()  # (frame, next row to write)
 
     def write_image(self, image: Image.Image) -> None:
-        """Write ``image`` (mode RGB) as packed RGB rows (ffmpeg's ``rawvideo rgb24``)."""
-        w, h = image.size
+        """Queue ``image`` (mode RGB) as packed RGB rows (ffmpeg's ``rawvideo rgb24``) and write
+        what fits; wait for ffmpeg only when :data:`BACKLOG` frames are already waiting."""
         if self.capacity is None:  # no fill level to wait on: Python's own write
             self.stream.write(image.tobytes())
             return
-        row = 3 * w
-        band = max(1, min(h, self.capacity // row))  # rows per write: always fits an empty pipe
-        for y0 in range(0, h, band):
-            y1 = min(h, y0 + band)
-            self._wait_for_room((y1 - y0) * row)
-            with masked():
-                _write_rows(image, self.fd, y0, y1)
+        self._backlog.append((image, 0))
+        self._drain(wait=len(self._backlog) > BACKLOG)
 
-    def _wait_for_room(self, nbytes: int) -> None:
+    def flush(self) -> None:
+        """Write every queued frame (waiting for ffmpeg as needed)."""
+        while self._backlog:
+            self._drain(wait=True)
+
+    def _drain(self, wait: bool) -> None:
+        """Write bands of the oldest frames while the pipe has room; with ``wait``, until the
+        oldest frame is through."""
         assert self.capacity is not None
-        while self.capacity - _queued(self.fd) < nbytes:
-            time.sleep(WAIT_S)  # interruptible: a signal is handled here
+        while self._backlog:
+            image, y0 = self._backlog[0]
+            w, h = image.size
+            row = 3 * w
+            band = max(1, min(h - y0, self.capacity // row))  # rows: always fit an empty pipe
+            if self.capacity - _queued(self.fd) < band * row:
+                if not wait:
+                    return
+                time.sleep(WAIT_S)  # interruptible: a signal is handled here
+                continue
+            with masked():
+                _write_rows(image, self.fd, y0, y0 + band)
+            if y0 + band < h:
+                self._backlog[0] = (image, y0 + band)
+            else:
+                self._backlog.popleft()
+                wait = wait and len(self._backlog) > BACKLOG
 
 
 def _write_rows(image: Image.Image, fd: int, y0: int, y1: int) -> None:

@@ -4,7 +4,8 @@ The renderer reads frames; it never touches the physics (no pymunk here). It dra
 
 1. the static layers (:mod:`rink_sim.render.rink`, pre-rendered once): ice, house area Y, markings;
 2. the density φ of the frame (paper eqs. 21-29) as a translucent heatmap over the ice where φ
-   lives (x <= the half line), under the markings;
+   lives (x <= the half line), under the markings (:mod:`rink_sim.render.heat`: a bilinear
+   resize and one table lookup per pixel);
 3. the Voronoi cell edges of the defenders (eq. 2), the pass-cut lanes puck holder -> receiver with
    the CBF ellipse of each paired defender (eqs. 30-35, Alg. 2), short trails, the recorded
    defenders as hollow dashed "ghosts" with their jerseys, each linked to its matched simulated
@@ -15,8 +16,8 @@ The renderer reads frames; it never touches the physics (no pymunk here). It dra
 4. the clock in the title bar (scene name, p and the legend are static).
 
 The static layers, discs and text are antialiased; the dynamic lines only with ``antialias``
-(drawn at twice the frame size and box-filtered down), which ``benchmarks/bench_render.py`` shows
-costs about as much as all the rest of the drawing.
+(drawn at twice the frame size and box-filtered down), which costs about as much as all the rest
+of the drawing.
 """
 
 from __future__ import annotations
@@ -215,7 +216,7 @@ class Renderer:
                 if pairs:
                     self._draw_links(d, tf, u, def_pos, ghosts, pairs)
             ghost_px = tf.to_px(ghosts)
-            for k in np.flatnonzero(np.all(np.isfinite(ghosts), axis=1)):
+            for k in np.flatnonzero(np.all(np.isfinite(ghosts), axis=1)).tolist():
                 label = self._real_labels.get(self._real_ids[k], "") \
                     if k < len(self._real_ids) else ""
                 self._player(canvas, ghost_px[k], "ghost", label)
@@ -230,7 +231,7 @@ class Renderer:
                                      "velocities")
                 ends = tf.to_px(pos + vel * opts.arrow_seconds)
                 ok = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(vel), axis=1)
-                for i in np.flatnonzero(ok):
+                for i in np.flatnonzero(ok).tolist():
                     col = st.DEFENDER if team == "def" else \
                         st.PUCK_HOLDER if i == holder else st.ATTACKER
                     marks.draw_arrow(d, px[i], ends[i], self._radius, u, col)
@@ -244,10 +245,10 @@ class Renderer:
         labels = self._att_labels.get(fr.attacker_ids)
         if labels is None:
             labels = self._att_labels[fr.attacker_ids] = lk.short_labels(fr.attacker_ids)
-        for i in np.flatnonzero(att_ok):
+        for i in np.flatnonzero(att_ok).tolist():
             key = "puck_holder" if i == holder else "att"
             self._player(canvas, att_px[i], key, labels[fr.attacker_ids[i]])
-        for i in np.flatnonzero(def_ok):
+        for i in np.flatnonzero(def_ok).tolist():
             if opts.passcut and holder is not None and fr.passcut_target[i] is not None:
                 self._sprites["halo"].paste(canvas, tuple(def_px[i]))  # cutting a lane
             self._player(canvas, def_px[i], "def", fr.defender_ids[i])

@@ -24,7 +24,7 @@ import math
 import os
 import subprocess
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -64,7 +64,7 @@ class Mp4Writer:
             clean.
         preset: x264 speed preset. ``ultrafast`` (the default) costs the encoder least CPU, at
             about 7 MB per 24 s of 720p; ``veryfast`` gives the same picture at a third of the
-            size for ~1.7x the encoder's CPU (``benchmarks/bench_render.py`` measures both).
+            size for ~1.7x the encoder's CPU.
 
     Raises:
         OutputError: the folder is missing or unwritable (on construction), or ffmpeg fails.
@@ -160,17 +160,29 @@ class Mp4Writer:
         elif image.shape != (h, w, 3) or image.dtype != np.uint8:
             raise ConfigError(f"{self._where}: frame {self.frames_written} has shape "
                               f"{image.shape} {image.dtype}; allowed ({h}, {w}, 3) uint8")
+        pipe = self._pipe
+        if isinstance(image, Image.Image):
+            self._write(lambda: pipe.write_image(image))
+        else:
+            frame = np.ascontiguousarray(image)
+
+            def write_array() -> None:
+                pipe.flush()  # the images before it first
+                pipe.stream.write(frame.data)
+
+            self._write(write_array)
+        self.frames_written += 1
+
+    def _write(self, write: Callable[[], object]) -> None:
+        """Run ``write``; a failed pipe write (EPIPE: ffmpeg has stopped) is an OutputError with
+        what ffmpeg said."""
         try:
-            if isinstance(image, Image.Image):
-                self._pipe.write_image(image)
-            else:
-                self._pipe.stream.write(np.ascontiguousarray(image).data)
-        except (OSError, ValueError) as e:  # EPIPE: ffmpeg has stopped
+            write()
+        except (OSError, ValueError) as e:
             code = self._close_process(kill=True)
             said = self._ffmpeg_said()
             raise OutputError(f"{self._where}: ffmpeg stopped after {self.frames_written} "
                               f"frames: {said or e or f'exit status {code}'}") from e
-        self.frames_written += 1
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
@@ -183,6 +195,8 @@ class Mp4Writer:
             if self.frames_written == 0:
                 raise OutputError(f"{self._where}: no frames were written; the run produced "
                                   "nothing to encode")
+            if self._pipe is not None:
+                self._write(self._pipe.flush)  # the frames still waiting for room
             code = self._close_process(kill=False)
             if code:
                 said = self._ffmpeg_said()

@@ -114,6 +114,7 @@ def _received(chunks: list[Image.Image], capacity: int | None) -> str:
         pipe.capacity = capacity if capacity is not None else None
     for im in chunks:
         pipe.write_image(im)
+    pipe.flush()
     child.stdin.close()
     digest = child.stdout.read().decode().strip()
     child.wait()
