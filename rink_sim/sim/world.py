@@ -47,6 +47,10 @@ import numpy as np
 import pymunk
 
 from rink_sim.errors import ConfigError, SimulationError
+from rink_sim.sim.bodies import get_pos as _get_pos
+from rink_sim.sim.bodies import get_vel as _get_vel
+from rink_sim.sim.bodies import set_force as _set_force
+from rink_sim.sim.bodies import set_vel as _set_vel
 from rink_sim.sim.physics import WorldParams
 from rink_sim.sim.rink import Rink
 
@@ -181,8 +185,8 @@ class World:
     # ------------------------------------------------------------------ state
     def defender_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Defenders' positions and velocities, each (n, 2)."""
-        pos = np.array([tuple(b.position) for b in self.defender_bodies], dtype=float)
-        vel = np.array([tuple(b.velocity) for b in self.defender_bodies], dtype=float)
+        pos = np.array([_get_pos(b) for b in self.defender_bodies], dtype=float)
+        vel = np.array([_get_vel(b) for b in self.defender_bodies], dtype=float)
         return pos, vel
 
     def attacker_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -192,8 +196,8 @@ class World:
         vel = np.full((m, 2), np.nan)
         for j, body in enumerate(self.attacker_bodies):
             if self._present[j]:
-                pos[j] = tuple(body.position)
-                vel[j] = tuple(body.velocity)
+                pos[j] = _get_pos(body)
+                vel[j] = _get_vel(body)
         return pos.reshape(m, 2), vel.reshape(m, 2)
 
     # ------------------------------------------------------------------ stepping
@@ -210,11 +214,14 @@ class World:
         )
         present = np.all(np.isfinite(targets), axis=1)
         targets = self.rink.clamp_inside(targets, p.radius)
-        for j, body in enumerate(self.attacker_bodies):
-            if present[j] and not self._present[j]:
-                body.position = (float(targets[j, 0]), float(targets[j, 1]))
-                body.velocity = (0.0, 0.0)
-            self._set_present(j, bool(present[j]))
+        was = self._present
+        for j, now in enumerate(present.tolist()):
+            if now != was[j]:  # comes into view (placed at its target, at rest) or leaves it
+                if now:
+                    body = self.attacker_bodies[j]
+                    body.position = (float(targets[j, 0]), float(targets[j, 1]))
+                    body.velocity = (0.0, 0.0)
+                self._set_present(j, now)
         n = p.substeps(1.0 / frame_dt)
         return u, targets, present, n, frame_dt / n
 
@@ -248,13 +255,13 @@ class World:
                 for j, body in enumerate(self.attacker_bodies) if present[j]]
         cmds = u.tolist()
         defenders = self.defender_bodies
-        pos = [(b.position.x, b.position.y) for b in defenders]
-        vel = [(b.velocity.x, b.velocity.y) for b in defenders]
+        pos = [_get_pos(b) for b in defenders]
+        vel = [_get_vel(b) for b in defenders]
         for k in range(n):
             left = (n - k) * dt
             for body, tx, ty in live:
-                x, y = body.position
-                body.velocity = ((tx - x) / left, (ty - y) / left)
+                x, y = _get_pos(body)
+                _set_vel(body, (tx - x) / left, (ty - y) / left)
             for i, body in enumerate(defenders):
                 vx, vy = vel[i]
                 ux, uy = cmds[i]
@@ -265,13 +272,13 @@ class World:
                     fx, fy, f = fx * f_max / f, fy * f_max / f, f_max
                 if f > self.max_force_applied:
                     self.max_force_applied = f
-                body.force = (fx, fy)
+                _set_force(body, fx, fy)
             self.space.step(dt)
             pos, vel = self._enforce_limits(pos)
             if observer is not None:
                 observer(self)
-                pos = [(b.position.x, b.position.y) for b in defenders]  # it may move them
-                vel = [(b.velocity.x, b.velocity.y) for b in defenders]
+                pos = [_get_pos(b) for b in defenders]  # it may move them
+                vel = [_get_vel(b) for b in defenders]
         for body, tx, ty in live:
             body.position = (tx, ty)
             self.space.reindex_shapes_for_body(body)
@@ -287,14 +294,14 @@ class World:
         vel: list[tuple[float, float]] = []
         inside = True
         for i, body in enumerate(self.defender_bodies):
-            vx, vy = body.velocity
+            vx, vy = _get_vel(body)
             if not (math.isfinite(vx) and math.isfinite(vy)):
                 raise SimulationError(f"defender {i}: non-finite velocity ({vx}, {vy})")
             speed = math.hypot(vx, vy)
             if speed > vmax:
                 vx, vy = vx * vmax / speed, vy * vmax / speed
-                body.velocity = (vx, vy)
-            x, y = body.position
+                _set_vel(body, vx, vy)
+            x, y = _get_pos(body)
             x0, y0 = before[i]
             step = math.hypot(x - x0, y - y0)
             if step > max_step:
