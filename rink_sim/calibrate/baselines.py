@@ -5,7 +5,8 @@
   centroid), optimally assigned; ``(b, c)`` by least squares against the real killers of the
   training games' in-zone frames, alternating with the optimal matching (:func:`fit_mix`).
 * **paper-fitted** (:func:`fit_paper`): the paper's defence with its parameters (p, k, σ², goal
-  offset, distance radius, the CBF's α gain, Alg. 3's gains) chosen by a seeded TPE search
+  offset, distance radius, the CBF's α gain, Alg. 3's gains, the force controller's time
+  constant τ and the speed cap vmax) chosen by a seeded TPE search
   (optuna, extra ``calibrate``) under a budget of candidates, each scored by closed-loop rollouts
   of the training windows as tasks on the Dask engine. The default parameters are candidate 0.
 """
@@ -27,13 +28,18 @@ from rink_sim.defences.baselines import goal_side_targets
 from rink_sim.dist.engine import Engine, Task, run_tasks
 from rink_sim.errors import ConfigError
 from rink_sim.sim.defence import command_towards
+from rink_sim.sim.physics import WorldParams
 from rink_sim.sim.scene import Scene
 
 PAPER_SPACE: dict[str, tuple[float, float]] = {
     "p": (0.2, 20.0), "k": (0.3, 4.0), "sigma2": (1.0, 30.0), "goal_offset": (0.0, 4.0),
     "distance_radius": (10.0, 45.0), "alpha_gain": (0.2, 5.0),
     "alg3_near_gain": (0.0, 0.5), "alg3_far_gain": (0.0, 0.5),
+    "tau": (0.1, 0.6), "vmax": (3.0, 7.0),
 }
+WORLD_KEYS = {"tau", "vmax"}
+"""Keys of PAPER_SPACE that are physics (:class:`WorldParams`); vmax is also the controller's
+cap (Params.vmax). 7 m/s keeps vmax·max_dt inside the non-tunnelling bound."""
 LOG_KEYS = {"p", "sigma2", "alpha_gain"}
 
 
@@ -99,11 +105,24 @@ def mix_maker(b: float, c: float) -> Any:
     return make
 
 
+def paper_setting(values: dict[str, float]) -> tuple[Params, WorldParams]:
+    """(controller, physics) parameters of a PAPER_SPACE point (missing keys: defaults)."""
+    world = {k: v for k, v in values.items() if k in WORLD_KEYS}
+    ctrl = {k: v for k, v in values.items() if k not in WORLD_KEYS or k == "vmax"}
+    return (dataclasses.replace(Params(), **dict[str, Any](ctrl)),
+            dataclasses.replace(WorldParams(), **dict[str, Any](world)))
+
+
+def paper_defaults() -> dict[str, float]:
+    base, wp = Params(), WorldParams()
+    return {k: float(getattr(wp if k in WORLD_KEYS - {"vmax"} else base, k)) for k in PAPER_SPACE}
+
+
 def score_paper(values: dict[str, float], windows: Sequence[Scene]) -> tuple[float, int]:
-    prm = dataclasses.replace(Params(), **dict[str, Any](values))
+    prm, wp = paper_setting(values)
     tot, cnt = 0.0, 0
     for w in windows:
-        md = rollout(w, "paper", prm)
+        md = rollout(w, "paper", prm, wp)
         ok = np.isfinite(md)
         tot += float(md[ok].sum())
         cnt += int(ok.sum())
@@ -120,8 +139,7 @@ def fit_paper(train: Sequence[Scene], budget: int, engine: Engine | None = None,
                           "pip install 'rink_sim[calibrate]'") from None
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
-    base = Params()
-    study.enqueue_trial({k: float(getattr(base, k)) for k in PAPER_SPACE})
+    study.enqueue_trial(paper_defaults())
     wins = windows_of(train)
     done = 0
     while done < budget:

@@ -20,9 +20,10 @@ from typing import Any
 import numpy as np
 
 from controllers.params import Params
-from rink_sim.calibrate.fit import defence_factory, fit_model, tune_policy, windows_of
-from rink_sim.calibrate.windows import rollout
-from rink_sim.defences import defence_world
+from rink_sim.calibrate.coach import Deviations
+from rink_sim.calibrate.fit import defence_factory, fit_model, placed, tune_policy, windows_of
+from rink_sim.calibrate.windows import rollout, rollout_positions
+from rink_sim.defences import defence_safety, defence_world
 from rink_sim.defences.calibrated import FormationModel
 from rink_sim.dist.engine import Engine
 from rink_sim.sim.scene import Scene
@@ -53,7 +54,8 @@ def calibrated_maker(model: FormationModel) -> Callable[..., Any]:
 
     def make(scene: Scene, params: Params, world: Any) -> Any:
         qp = dataclasses.replace(params, vmax=world.vmax)  # as make_defence("calibrated")
-        return SafeDefence(inner(scene, params, world), scene.rink, qp, world)
+        return SafeDefence(inner(scene, params, world), scene.rink, qp, world,
+                           defence_safety("calibrated"))
     return make
 
 
@@ -66,6 +68,8 @@ class CvResult:
     """defence -> per BINS [sum, count] (time since the window start)"""
     models: dict[str, dict] = field(default_factory=dict)
     fitted: dict[str, dict] = field(default_factory=dict)
+    coach: Deviations = field(default_factory=Deviations)
+    """the calibrated defence's (as shipped) deviations per power play and killer"""
 
     def add(self, name: str, game: str, md: np.ndarray, fps: float) -> None:
         ok = np.isfinite(md)
@@ -133,15 +137,15 @@ def cross_validate(scenes: Sequence[Scene], budget: int = 4, engine: Engine | No
     for g in games:
         train = [s for s in scenes if game_of(s) != g]
         if fitted_baselines:
-            from rink_sim.calibrate.baselines import fit_mix, fit_paper, mix_maker
+            from rink_sim.calibrate.baselines import fit_mix, fit_paper, mix_maker, paper_setting
 
             b, c = fit_mix(train)
             for w in wins[g]:
                 res.add("fitted mix", g, rollout(w, mix_maker(b, c)), w.fps)
             values, train_score = fit_paper(train, budget, engine)
-            prm = dataclasses.replace(Params(), **dict[str, Any](values))
+            prm, pwp = paper_setting(values)
             for w in wins[g]:
-                res.add("paper-fitted", g, rollout(w, "paper", prm), w.fps)
+                res.add("paper-fitted", g, rollout(w, "paper", prm, pwp), w.fps)
             res.fitted[g] = {"mix": {"b": round(b, 4), "c": round(c, 4)},
                              "paper": {k: round(v, 4) for k, v in values.items()},
                              "paper_train_score": round(train_score, 4)}
@@ -150,9 +154,12 @@ def cross_validate(scenes: Sequence[Scene], budget: int = 4, engine: Engine | No
         model = fit(train, budget, engine)
         res.models[g] = model.to_dict()
         for w in wins[g]:
-            res.add("calibrated", g, rollout(w, calibrated_maker(model), world=wp), w.fps)
+            md = res.coach.add(w, rollout_positions(w, calibrated_maker(model), world=wp))
+            res.add("calibrated", g, md, w.fps)
         for w in wins[g]:  # the same model without the safety QP (its cost, measured)
             res.add("calibrated, no QP", g, rollout(w, defence_factory(model), world=wp), w.fps)
+        for w in wins[g]:  # its slots placed directly: the model's own error, no dynamics
+            res.add("calibrated slots, placed", g, placed(model, w), w.fps)
         log(f"fold {g}: calibrated {res.mean('calibrated', [g]):.3f} m (policy {model.policy})")
     return res
 

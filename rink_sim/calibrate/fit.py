@@ -19,11 +19,20 @@ the first in the grid order).
 from __future__ import annotations
 
 import itertools
+import re
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
-from rink_sim.calibrate.windows import in_zone_mask, rollout, sub_scene, zone_windows
+from controllers.command import State
+from rink_sim.calibrate.windows import (
+    in_zone_mask,
+    matched_distance,
+    rollout,
+    sub_scene,
+    zone_windows,
+)
 from rink_sim.defences.calibrated import N_FEAT, CalibratedDefence, FormationModel, features
 from rink_sim.dist.engine import Engine, Task, run_tasks
 from rink_sim.sim.scene import Scene
@@ -31,7 +40,20 @@ from rink_sim.sim.scene import Scene
 PROVENANCE = ("trained on Stathletes Big Data Cup 2022 tracking (public, non-commercial)")
 K_SLOTS = 4
 NMAX = 6
-POLICY_GRID = {"kp": (1.0, 2.0, 4.0), "kv": (0.0, 1.0), "hyst": (0.0, 1.0)}
+POLICY_CANDIDATES: tuple[dict[str, float], ...] = (
+    {"kp": 1.0, "kv": 1.0, "hyst": 1.0, "mem": 1.0},
+    {"kp": 0.7, "kv": 1.0, "hyst": 1.0, "mem": 1.0},
+    {"kp": 1.5, "kv": 1.0, "hyst": 1.0, "mem": 1.0},
+    {"kp": 1.0, "kv": 1.0, "hyst": 1.0, "mem": 0.0},
+    {"kp": 2.0, "kv": 1.0, "hyst": 1.0, "mem": 0.0},
+    {"kp": 1.0, "kv": 0.5, "hyst": 1.0, "mem": 1.0},
+    {"kp": 1.0, "kv": 1.0, "hyst": 0.0, "mem": 1.0},
+    {"kp": 1.0, "kv": 1.0, "hyst": 1.0, "mem": 3.0},
+)
+"""The gain settings rollout tuning tries, in this order (``--budget N``: the first N)."""
+ROBUST_EPS = 0.5
+"""Metres: matches closer than this weigh as much as one at this distance (the IRLS floor)."""
+LAM_GRID = (30.0, 100.0, 300.0, 1000.0)
 
 
 def goal_of(scene: Scene) -> np.ndarray:
@@ -40,13 +62,36 @@ def goal_of(scene: Scene) -> np.ndarray:
     return np.asarray(scene.rink.density_geometry(Params()).goal, float)
 
 
-def design(scenes: Sequence[Scene]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(Phi (N, N_FEAT), sign (N,), real (N, NMAX, 2) NaN-padded) over all frames of ``scenes``."""
-    P, S, R = [], [], []
+class Design(NamedTuple):
+    """Every frame of some power plays with an attacker seen (N rows)."""
+
+    Phi: np.ndarray
+    """(N, N_FEAT) features"""
+    S: np.ndarray
+    """(N,) mirror signs"""
+    R: np.ndarray
+    """(N, NMAX, 2) the real killers seen, NaN-padded"""
+    zone: np.ndarray
+    """(N,) in-zone frames (:func:`~rink_sim.calibrate.windows.in_zone_mask`): fitted on"""
+    win: np.ndarray
+    """(N,) frames of the in-zone windows (:func:`~rink_sim.calibrate.windows.zone_windows`):
+    scored on"""
+
+    def part(self, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Phi, S, R) of the rows ``sel``."""
+        return self.Phi[sel], self.S[sel], self.R[sel]
+
+
+def design(scenes: Sequence[Scene]) -> Design:
+    """The :class:`Design` of ``scenes`` (imported power plays)."""
+    P, S, R, Z, Wn = [], [], [], [], []
     for sc in scenes:
         assert sc.defenders_real is not None
         goal, width = goal_of(sc), sc.rink.width
         zone = in_zone_mask(sc)
+        win = np.zeros(sc.n_frames, bool)
+        for a, b in zone_windows(sc):
+            win[a:b] = True
         ids = sc.attacker_ids
         for k in range(sc.n_frames):
             pres = np.all(np.isfinite(sc.attackers[k]), axis=1)
@@ -60,15 +105,17 @@ def design(scenes: Sequence[Scene]) -> tuple[np.ndarray, np.ndarray, np.ndarray]
                 puck = sc.puck[k]
             phi, s = features(sc.attackers[k, pres], puck, goal, width)
             rr = np.full((NMAX, 2), np.nan)
-            if zone[k]:
-                seen = sc.defenders_real[k][np.all(np.isfinite(sc.defenders_real[k]), axis=1)]
-                rr[:min(len(seen), NMAX)] = seen[:NMAX]
+            seen = sc.defenders_real[k][np.all(np.isfinite(sc.defenders_real[k]), axis=1)]
+            rr[:min(len(seen), NMAX)] = seen[:NMAX]
             P.append(phi)
             S.append(s)
             R.append(rr)
+            Z.append(zone[k])
+            Wn.append(win[k])
     if not P:
-        return np.zeros((0, N_FEAT)), np.zeros(0), np.zeros((0, NMAX, 2))
-    return np.array(P), np.array(S), np.array(R)
+        return Design(np.zeros((0, N_FEAT)), np.zeros(0), np.zeros((0, NMAX, 2)),
+                      np.zeros(0, bool), np.zeros(0, bool))
+    return Design(np.array(P), np.array(S), np.array(R), np.array(Z, bool), np.array(Wn, bool))
 
 
 def _batch_assign(cost: np.ndarray) -> np.ndarray:
@@ -79,55 +126,135 @@ def _batch_assign(cost: np.ndarray) -> np.ndarray:
     return perms[np.argmin(tot, axis=1)]
 
 
-def fit_arrays(Phi: np.ndarray, S: np.ndarray, R: np.ndarray, width: float, lam: float = 10.0,
-               iters: int = 25, K: int = K_SLOTS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(W, mu, sd) of the alternating assignment ridge regression (see the module doc)."""
-    yc = width / 2.0
-    n, f = Phi.shape
+def match(Rm: np.ndarray, slots: np.ndarray) -> np.ndarray:
+    """(N, NMAX) slot matched to each real killer (-1: unseen or left over) under the optimal
+    assignment, as the matched distance does it: with more killers seen than slots, each slot
+    takes one killer and the rest are left over."""
+    k = slots.shape[1]
+    vis = np.all(np.isfinite(Rm), axis=2)
+    nv = vis.sum(1)
+    owner = np.full(vis.shape, -1)
+    for v in range(1, Rm.shape[1] + 1):
+        rows = np.flatnonzero(nv == v)
+        if not len(rows):
+            continue
+        d = Rm[rows, :v][:, :, None, :] - slots[rows][:, None, :, :]
+        c = np.hypot(d[..., 0], d[..., 1])
+        if v <= k:
+            owner[rows, :v] = _batch_assign(c)
+        else:
+            killer = _batch_assign(c.transpose(0, 2, 1))  # (rows, k): the killer of each slot
+            for j in range(k):
+                owner[rows, killer[:, j]] = j
+    return owner
+
+
+def frame_scores(Rm: np.ndarray, slots: np.ndarray) -> np.ndarray:
+    """Per-frame matched distance (NaN: no killer seen) of ``slots`` (N, K, 2) to ``Rm``."""
+    owner = match(Rm, slots)
+    rows, js = np.nonzero(owner >= 0)
+    d = np.hypot(*(Rm[rows, js] - slots[rows, owner[rows, js]]).T)
+    tot = np.bincount(rows, d, len(Rm))
+    cnt = np.bincount(rows, None, len(Rm))
+    return np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
+
+
+def _standardise(Phi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     mu = Phi.mean(0)
     mu[0] = 0.0
     sd = Phi.std(0) + 1e-6
     sd[0] = 1.0
     Z = (Phi - mu) / sd
     Z[:, 0] = 1.0
+    return Z, mu, sd
+
+
+def mirrored(R: np.ndarray, S: np.ndarray, width: float) -> np.ndarray:
     Rm = R.copy()
-    Rm[..., 1] = (R[..., 1] - yc) * S[:, None]
+    Rm[..., 1] = (R[..., 1] - width / 2.0) * S[:, None]
+    return Rm
+
+
+def fit_arrays(Phi: np.ndarray, S: np.ndarray, R: np.ndarray, width: float, lam: float = 10.0,
+               iters: int = 25, K: int = K_SLOTS, eps: float = ROBUST_EPS
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(W, mu, sd) of the alternating assignment regression (see the module doc): after the
+    first pass each match is weighted by 1 / max(its distance, ``eps``) (iteratively reweighted
+    least squares: the fit minimises the sum of distances, as the score does, not of squares)."""
+    n, f = Phi.shape
+    Z, mu, sd = _standardise(Phi)
+    Rm = mirrored(R, S, width)
     cx, cy = Phi[:, 1] * 10.0, Phi[:, 2] * 10.0
     box = np.array([[-4.0, 3.0], [-4.0, -3.0], [2.0, 4.0], [2.0, -4.0], [-6.0, 0.0]])[:K]
     slots = np.stack([np.stack([cx + o[0], cy + o[1]], 1) for o in box], 1)
     reg = lam * np.eye(f)
     reg[0, 0] = 1e-6
-    vis = np.all(np.isfinite(Rm), axis=2)
-    nv = vis.sum(1)
     W = np.zeros((f, 2 * K))
-    for _ in range(iters):
-        owner = np.full(vis.shape, -1)
-        for v in range(1, min(K, NMAX) + 1):
-            rows = np.flatnonzero(nv == v)
-            if len(rows):
-                d = Rm[rows, :v][:, :, None, :] - slots[rows][:, None, :, :]
-                owner[rows, :v] = _batch_assign(np.hypot(d[..., 0], d[..., 1]))
+    for it in range(iters):
+        owner = match(Rm, slots)
         Wn = W.copy()
         for k in range(K):
             rows, js = np.nonzero(owner == k)
             if len(rows) < f:
                 continue
-            A = Z[rows]
-            Wn[:, 2 * k:2 * k + 2] = np.linalg.solve(A.T @ A + reg, A.T @ Rm[rows, js])
+            A, Y = Z[rows], Rm[rows, js]
+            w = (1.0 / np.maximum(np.hypot(*(Y - slots[rows, k]).T), eps) if it
+                 else np.ones(len(rows)))
+            Aw = A * w[:, None]
+            Wn[:, 2 * k:2 * k + 2] = np.linalg.solve(Aw.T @ A + reg * w.mean(), Aw.T @ Y)
         W = Wn
         slots = (Z @ W).reshape(n, K, 2)
     return W, mu, sd
 
 
-def fit_model(scenes: Sequence[Scene], lam: float = 10.0,
+def _game(name: str) -> str:
+    m = re.match(r"^(.*)-p\d+-pp\d+$", name)
+    return m.group(1) if m else name
+
+
+def choose_lam(parts: dict[str, Design], width: float, grid: Sequence[float] = LAM_GRID
+               ) -> tuple[float, dict[str, float]]:
+    """The ridge weight of ``grid`` with the lowest inner leave-one-game-out score (slots
+    placed directly, no dynamics, on the held-out game's in-zone window frames); ``parts``: the
+    design of each training game. One game: the grid's middle value."""
+    games = sorted(parts)
+    if len(games) < 2:
+        return float(grid[len(grid) // 2]), {}
+    scores: dict[str, float] = {}
+    for lam in grid:
+        tot, cnt = 0.0, 0
+        for g in games:
+            tr = [parts[h].part(parts[h].zone) for h in games if h != g]
+            Phi, S, R = (np.concatenate([p[i] for p in tr]) for i in range(3))
+            W, mu, sd = fit_arrays(Phi, S, R, width, lam)
+            Pt, St, Rt = parts[g].part(parts[g].win)
+            z = (Pt - mu) / sd
+            z[:, 0] = 1.0
+            md = frame_scores(mirrored(Rt, St, width), (z @ W).reshape(len(z), -1, 2))
+            ok = np.isfinite(md)
+            tot, cnt = tot + float(md[ok].sum()), cnt + int(ok.sum())
+        scores[f"{lam:g}"] = round(tot / max(cnt, 1), 4)
+    best = min(grid, key=lambda v: scores[f"{v:g}"])
+    return float(best), scores
+
+
+def fit_model(scenes: Sequence[Scene], lam: float | None = None,
               policy: dict[str, float] | None = None) -> FormationModel:
-    """The formation model fitted on ``scenes`` (imported power plays with real killers)."""
-    Phi, S, R = design(scenes)
+    """The formation model fitted on ``scenes`` (imported power plays with real killers);
+    ``lam`` None: chosen by :func:`choose_lam` on ``scenes``."""
+    games = sorted({_game(s.name) for s in scenes})
+    parts = {g: design([s for s in scenes if _game(s.name) == g]) for g in games}
+    lam_scores: dict[str, float] = {}
+    if lam is None:
+        lam, lam_scores = choose_lam(parts, scenes[0].rink.width)
+    tr = [parts[g].part(parts[g].zone) for g in games]
+    Phi, S, R = (np.concatenate([p[i] for p in tr]) for i in range(3))
     if len(Phi) < 2 * N_FEAT:
-        raise ValueError(f"calibrate: {len(Phi)} frames with attackers; need >= {2 * N_FEAT}")
+        raise ValueError(f"calibrate: {len(Phi)} in-zone frames with attackers; need >= "
+                         f"{2 * N_FEAT}")
     W, mu, sd = fit_arrays(Phi, S, R, scenes[0].rink.width, lam)
     info = {"frames": len(Phi), "killer_frames": int(np.all(np.isfinite(R), 2).any(1).sum()),
-            "lam": lam, "scenes": [s.name for s in scenes]}
+            "lam": lam, "lam_scores": lam_scores, "scenes": [s.name for s in scenes]}
     return FormationModel(W, mu, sd, policy, PROVENANCE, info)
 
 
@@ -164,13 +291,10 @@ def _candidate(model_dict: dict, windows: Sequence[Scene]) -> tuple[float, int]:
 
 def tune_policy(model: FormationModel, windows: Sequence[Scene], budget: int = 6,
                 engine: Engine | None = None) -> tuple[FormationModel, list[dict]]:
-    """The first ``budget`` gain settings of POLICY_GRID (a fixed order, the default first) scored
-    by rollouts on ``windows`` as engine tasks; returns the model with the best and every score."""
-    grid = [dict(zip(POLICY_GRID, v, strict=True))
-            for v in itertools.product(*POLICY_GRID.values())]
-    default = {"kp": 2.0, "kv": 1.0, "hyst": 1.0}
-    grid = [default] + [g for g in grid if g != default]
-    grid = grid[:max(1, budget)]
+    """The first ``budget`` settings of POLICY_CANDIDATES scored by closed-loop rollouts on
+    ``windows`` as engine tasks; returns the model with the best (ties: the first) and every
+    score."""
+    grid = [dict(c) for c in POLICY_CANDIDATES[:max(1, budget)]]
     tasks = []
     for i, g in enumerate(grid):
         m = FormationModel(model.W, model.mu, model.sd, g, model.provenance, model.info)
@@ -183,7 +307,30 @@ def tune_policy(model: FormationModel, windows: Sequence[Scene], budget: int = 6
     if not scores:
         raise RuntimeError("calibrate: every rollout-tuning candidate failed")
     best = min(scores, key=lambda d: d["score"])
-    pol = {k: best[k] for k in default}
+    pol = {k: best[k] for k in grid[0]}
     info = {**model.info, "policy_scores": [{k: round(v, 4) for k, v in s.items()}
                                             for s in scores]}
     return FormationModel(model.W, model.mu, model.sd, pol, model.provenance, info), scores
+
+
+def placed(model: FormationModel, window: Scene) -> np.ndarray:
+    """Per-frame matched distance (NaN: no killer seen) of the model's slots themselves on
+    ``window``: the targets placed directly, no dynamics and no assignment to defenders (the
+    open-loop part of the error)."""
+    assert window.defenders_real is not None
+    goal, width = goal_of(window), window.rink.width
+    d = CalibratedDefence(model, goal, width, 1.0, window.fps, window.puck)
+    md = np.full(window.n_frames, np.nan)
+    ids = window.attacker_ids
+    for k in range(window.n_frames):
+        pres = np.all(np.isfinite(window.attackers[k]), axis=1)
+        h = window.puck_holder[k]
+        hj = ids.index(h) if h is not None and pres[ids.index(h)] else None
+        state = State(np.tile(goal, (window.n_defenders, 1)), window.attackers[k, pres],
+                      np.zeros((int(pres.sum()), 2)),
+                      None if hj is None else int(np.flatnonzero(pres).tolist().index(hj)))
+        d.k = k
+        t = d.targets(state)
+        if t is not None:
+            md[k] = matched_distance(t, window.defenders_real[k])
+    return md

@@ -103,3 +103,16 @@ def rollout(scene: Scene, defence: str | DefenceSpec | Any, params: Params | Non
         if fr.real_def_pos is not None:
             md[fr.frame] = matched_distance(fr.def_pos, fr.real_def_pos)
     return md
+
+
+def rollout_positions(scene: Scene, defence: Any, params: Params | None = None,
+                      world: WorldParams | None = None) -> np.ndarray:
+    """The simulated defenders (n_frames, n, 2) of one closed-loop run of ``scene``;
+    ``defence``: a callable ``(scene, params, world) -> Defence``."""
+    prm = params if params is not None else Params()
+    wp = world if world is not None else WorldParams()
+    sim = Simulation(scene, prm, wp, defence=defence(scene, prm, wp))
+    pos = np.full((sim.n_frames, scene.n_defenders, 2), np.nan)
+    for fr in sim:
+        pos[fr.frame] = fr.def_pos
+    return pos

@@ -19,7 +19,9 @@ def add_calibrate_parser(sub: Any) -> None:
         "of imported power plays (python -m rink_sim import-bdc DIR -o SCENES), tune its gains "
         "by closed-loop rollouts and write MODEL.json (run --defence calibrated --model "
         "MODEL.json). --cv game prints the leave-one-game-out table of every defence (held-out "
-        "games only) and writes MODEL.cv.png.",
+        "games only) and, per power play, where the real killers deviated most from the "
+        "calibrated defence; it writes MODEL.cv.png and MODEL.cv.deviation.csv (per power play "
+        "and killer).",
     )
     sp.add_argument("--scenes", nargs="+", type=Path, required=True, metavar="DIR|FILE",
                     help="imported scene JSON files, or folders of them")
@@ -73,8 +75,12 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         print(res.table())
         print("\nby time since the window start [m]")
         print(res.time_table())
+        print("\nwhere the real killers deviated most from the calibrated defence, per power "
+              "play (held out)")
+        print(res.coach.pp_table())
         png = cv_chart(res, args.out.with_suffix(".cv.png"))
-        print(f"chart {png[0]}")
+        dev = res.coach.write_csv(args.out.with_suffix(".cv.deviation.csv"))
+        print(f"chart {png[0]}; per power play and killer {dev}")
         for g in res.games:
             print(f"fold {g}: calibrated policy {res.models[g]['policy']}; "
                   f"fitted {res.fitted.get(g)}")

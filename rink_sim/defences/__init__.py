@@ -47,20 +47,36 @@ class _Entry:
     help: str
     safety: bool = False
     world_defaults: Mapping[str, Any] = field(default_factory=dict)
+    safety_defaults: Mapping[str, Any] = field(default_factory=dict)
 
 
 DEFENCES: dict[str, _Entry] = {}
 
 
 def register_defence(name: str, factory: Factory, help: str, safety: bool = False,
-                     world_defaults: Mapping[str, Any] | None = None) -> None:
+                     world_defaults: Mapping[str, Any] | None = None,
+                     safety_defaults: Mapping[str, Any] | None = None) -> None:
     """Make ``name`` available to :func:`make_defence` and ``--defence``; ``safety``: whether it
     runs behind the safety QP unless told otherwise; ``world_defaults``: physics
     (:class:`WorldParams` fields) the defence runs with unless the user set them
-    (:func:`defence_world`)."""
+    (:func:`defence_world`); ``safety_defaults``: :class:`~controllers.safety.SafetyParams`
+    fields of its safety QP (:func:`defence_safety`)."""
+    from controllers.safety import SafetyParams
+
     wd: dict[str, Any] = dict(world_defaults or {})
     WorldParams(**wd)  # a bad default fails here, at registration
-    DEFENCES[name] = _Entry(factory, help, safety, wd)
+    sd: dict[str, Any] = dict(safety_defaults or {})
+    SafetyParams(**sd)
+    DEFENCES[name] = _Entry(factory, help, safety, wd, sd)
+
+
+def defence_safety(name: str) -> Any:
+    """The :class:`~controllers.safety.SafetyParams` of ``name``'s safety QP (its registered
+    ``safety_defaults`` over the defaults; the defaults for an unknown name)."""
+    from controllers.safety import SafetyParams
+
+    entry = DEFENCES.get(name)
+    return SafetyParams(**dict(entry.safety_defaults if entry is not None else {}))
 
 
 def defence_world(spec: str | DefenceSpec | Defence | None,
@@ -110,7 +126,7 @@ def make_defence(spec: str | DefenceSpec | Defence | None, scene: Scene, params:
         # a defence with its own physics speed (calibrated) is limited by it, not by the
         # paper's Params.vmax
         qp = replace(params, vmax=wp.vmax) if "vmax" in entry.world_defaults else params
-        return SafeDefence(built, scene.rink, qp, wp)
+        return SafeDefence(built, scene.rink, qp, wp, defence_safety(spec.name))
     return built
 
 
@@ -139,6 +155,11 @@ def _calibrated(scene: Scene, params: Params, wp: WorldParams,
                              scene.puck, model or "")
 
 
+CALIBRATED_SAFETY = {"alpha": 2.0}
+"""The calibrated defence's safety QP: collision rows ``ḣ ≥ −2·h`` (the default α = 1/s slowed
+every approach to an attacker or a team-mate, costing 0.2 m of matched distance; 2/s with the
+physics' τ = 0.25 s keeps α·τ = 0.5, still damped)."""
+
 CALIBRATED_WORLD = {"vmax": 7.0, "a_max": 4.4}
 """Physics closer to real skaters for the calibrated defence: top speed ~8 m/s (Budarick et al.
 2018), peak in-game acceleration 4.39 m/s² (Gamble et al. 2024); vmax 7 m/s keeps
@@ -149,7 +170,8 @@ register_defence("static", _static, "every defender holds its initial position")
 register_defence("shadow", _shadow, "goal-side shadows of the attackers nearest the goal")
 register_defence("calibrated", _calibrated, "a formation learned from real penalty kills "
                  "(--model MODEL.json; safety QP on; vmax 7, a_max 4.4 unless --params sets them)",
-                 safety=True, world_defaults=CALIBRATED_WORLD)
+                 safety=True, world_defaults=CALIBRATED_WORLD,
+                 safety_defaults=CALIBRATED_SAFETY)
 
-__all__ = ["DEFENCES", "Defence", "DefenceSpec", "defence_names", "defence_world", "make_defence",
-           "register_defence"]
+__all__ = ["DEFENCES", "Defence", "DefenceSpec", "defence_names", "defence_safety",
+           "defence_world", "make_defence", "register_defence"]

@@ -14,7 +14,10 @@ The model (``formation_model/2``, a small JSON; the default one ships in
   extra ones stand half way between the slots' mean and the goal point.
 * **policy** (:class:`CalibratedDefence`): defenders are assigned to slots (optimal assignment;
   the previous assignment is kept unless the new one is shorter by more than ``hyst`` metres in
-  total) and skate with ``u = kp·(t − x) + kv·ṫ``, clipped to the physics' ``vmax``.
+  total) and skate with ``u = kp·(t − x) + kv·ṫ``, clipped to the physics' ``vmax``. With
+  ``mem`` > 0 the target keeps the defender's offset from its slot at the first frame (where the
+  run starts: the real killers, for an imported window), fading as ``exp(−t/mem)``: killers'
+  deviations from the formation persist for a while.
 
 Fitting lives in :mod:`rink_sim.calibrate`; this module only reads and applies a model.
 """
@@ -39,6 +42,8 @@ BLUE_LINE_X = 22.86
 HALF_LINE_X = 30.48
 DEFAULT_MODEL = Path(__file__).with_name("models") / "calibrated.json"
 _PERMS: dict[tuple[int, int], np.ndarray] = {}
+DEFAULT_POLICY = {"kp": 2.0, "kv": 1.0, "hyst": 1.0, "mem": 0.0}
+"""kp [1/s], kv [-], hyst [m], mem [s] (0: no memory of the start); see CalibratedDefence."""
 
 
 def assign(cost: np.ndarray) -> np.ndarray:
@@ -102,7 +107,12 @@ class FormationModel:
                              f"({N_FEAT},) with sd > 0")
         if not (np.all(np.isfinite(self.W)) and np.all(np.isfinite(self.mu))):
             raise ValueError("W, mu: must be finite")
-        self.policy = {"kp": 2.0, "kv": 1.0, "hyst": 1.0, **(policy or {})}
+        self.policy = {**DEFAULT_POLICY, **(policy or {})}
+        bad = sorted(set(self.policy) - set(DEFAULT_POLICY))
+        if bad:
+            raise ValueError(f"policy: unknown key {bad[0]!r}; allowed {sorted(DEFAULT_POLICY)}")
+        if any(not np.isfinite(v) or v < 0 for v in self.policy.values()):
+            raise ValueError(f"policy: {self.policy}; allowed finite values >= 0")
         self.provenance = provenance
         self.info = dict(info or {})
 
@@ -190,6 +200,7 @@ class CalibratedDefence:
         self.prev_cols: np.ndarray | None = None
         self.prev_t: np.ndarray | None = None
         self.last_targets: np.ndarray | None = None
+        self.offset: np.ndarray | None = None
 
     def targets(self, state: State) -> np.ndarray | None:
         """(n, 2) slot points (before assignment) of this frame, or None (nothing seen yet)."""
@@ -214,6 +225,10 @@ class CalibratedDefence:
             if cost[rows, self.prev_cols].sum() <= cost[rows, cols].sum() + pol["hyst"]:
                 cols = self.prev_cols
         t = sl[cols]
+        if self.offset is None:  # where each defender starts, relative to its slot
+            self.offset = d - t
+        if pol["mem"] > 0:
+            t = t + self.offset * np.exp(-(self.k - 1) * self.dt / pol["mem"])
         same = self.prev_cols is not None and np.array_equal(cols, self.prev_cols)
         vt = ((t - self.prev_t) / self.dt if same and self.prev_t is not None
               else np.zeros_like(t))

@@ -45,7 +45,7 @@ def test_model_roundtrips_its_json(tmp_path):
     path.write_text(m.dumps())
     back = load_model(path)
     assert back.dumps() == m.dumps()
-    assert back.policy == {"kp": 3.0, "kv": 1.0, "hyst": 1.0}
+    assert back.policy == {"kp": 3.0, "kv": 1.0, "hyst": 1.0, "mem": 0.0}
     np.testing.assert_allclose(back.W, np.round(m.W, 6))
 
 
@@ -99,8 +99,9 @@ def test_fit_recovers_a_fixed_formation():
 def test_fit_is_deterministic():
     scenes = [real_scene("a-p1-pp1"), real_scene("a-p1-pp2", shift=1.0)]
     assert fit_model(scenes).dumps() == fit_model(scenes).dumps()
-    Phi, _, R = design(scenes)
-    assert Phi.shape == (80, N_FEAT) and np.isfinite(R[:, :2]).all()
+    d = design(scenes)
+    assert d.Phi.shape == (80, N_FEAT) and np.isfinite(d.R[:, :2]).all()
+    assert d.zone.all() and d.win.all()
 
 
 def test_world_defaults_apply_unless_the_user_set_them():
@@ -137,7 +138,9 @@ def test_cv_never_fits_on_the_held_out_game():
                                fitted_baselines=False)
     assert [sorted(s) for s in seen] == [["gb", "gc"], ["ga", "gc"], ["ga", "gb"]]
     assert res.games == ["ga", "gb", "gc"]
-    assert set(res.sums) == {"static", "calibrated", "calibrated, no QP"}
+    assert set(res.sums) == {"static", "calibrated", "calibrated, no QP",
+                             "calibrated slots, placed"}
+    assert set(res.coach.per) == {s.name for s in scenes}
 
 
 def test_shipped_model_loads_with_provenance():
@@ -161,12 +164,15 @@ def test_deviation_by_hand():
 def test_paper_fit_starts_from_the_defaults_and_is_seeded():
     pytest.importorskip("optuna")
     from controllers.params import Params
-    from rink_sim.calibrate.baselines import PAPER_SPACE, fit_paper, score_paper
+    from rink_sim.calibrate.baselines import PAPER_SPACE, fit_paper, paper_setting, score_paper
     from rink_sim.calibrate.fit import windows_of
+    from rink_sim.sim.world import WorldParams
 
     train = [real_scene("a-p1-pp1", n=40)]
     one, s1 = fit_paper(train, budget=1)
-    assert one == {k: float(getattr(Params(), k)) for k in PAPER_SPACE}
+    assert set(one) == set(PAPER_SPACE) and {"tau", "vmax", "goal_offset"} <= set(one)
+    prm, wp = paper_setting(one)
+    assert prm == Params() and wp == WorldParams()  # candidate 0: the defaults
     tot, cnt = score_paper(one, windows_of(train))
     assert s1 == pytest.approx(tot / cnt)
     assert fit_paper(train, budget=3) == fit_paper(train, budget=3)
