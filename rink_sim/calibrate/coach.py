@@ -22,6 +22,10 @@ from rink_sim.analysis.deviation import deviations
 from rink_sim.atomic import atomic_open
 from rink_sim.sim.scene import Scene
 
+MIN_FRAMES = 30
+"""The most deviating killer of a power play is taken among those seen for >= this many frames
+(when any is): a killer glimpsed for a few frames says little."""
+
 
 def window_origin(window: Scene) -> tuple[str, int]:
     """(power play, first frame) of an in-zone window (its name is ``<pp>-w<start>``)."""
@@ -81,10 +85,10 @@ class Deviations:
         for pp in sorted(self.per):
             md = np.concatenate(self.frames[pp])
             md = md[np.isfinite(md)]
-            mine = [r for r in rows if r["power_play"] == pp and int(r["frames"]) >= 30]
-            top = max(mine, key=lambda r: float(r["mean_m"]), default=None)
-            worst = max((r for r in rows if r["power_play"] == pp),
-                        key=lambda r: float(r["worst_m"]), default=None)
+            mine = [r for r in rows if r["power_play"] == pp]
+            long = [r for r in mine if int(r["frames"]) >= MIN_FRAMES] or mine
+            top = max(long, key=lambda r: float(r["mean_m"]), default=None)
+            worst = max(mine, key=lambda r: float(r["worst_m"]), default=None)
             short = re.sub(r"^bdc-\d{4}-\d\d-\d\d-", "", pp)
             tops = f"{_short(top['killer'])} ({float(top['mean_m']):.2f})" if top else "-"
             worsts = (f"{_short(worst['killer'])} {float(worst['worst_m']):.1f} m at "
