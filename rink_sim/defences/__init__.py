@@ -156,9 +156,10 @@ def _calibrated(scene: Scene, params: Params, wp: WorldParams,
 
 
 CALIBRATED_SAFETY = {"alpha": 2.0}
-"""The calibrated defence's safety QP: collision rows ``ḣ ≥ −2·h`` (the default α = 1/s slowed
-every approach to an attacker or a team-mate, costing 0.2 m of matched distance; 2/s with the
-physics' τ = 0.25 s keeps α·τ = 0.5, still damped)."""
+"""The calibrated defence's safety QP: collision rows ``ḣ ≥ −2·h``. The default α = 1/s slowed
+every approach to an attacker or a team-mate (0.2 m of matched distance held out); α = 2/s
+removes that cost. With the physics' τ = 0.25 s, α·τ = 0.5 is above the 1/4 of a critically
+damped approach (docs/safety.md): some margin traded for speed, not yet stress-tested."""
 
 CALIBRATED_WORLD = {"vmax": 7.0, "a_max": 4.4}
 """Physics closer to real skaters for the calibrated defence: top speed ~8 m/s (Budarick et al.
