@@ -58,6 +58,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     if args.budget < 1:
         raise ConfigError(f"--budget {args.budget}: allowed an integer >= 1")
+    # every output is checked before minutes of fitting, not when it is written
+    outputs = [args.out] + ([args.out.with_suffix(s) for s in (".cv.png", ".cv.deviation.csv")]
+                            if args.cv else [])
+    for path in outputs:
+        atomic.check_output_path(path, "--out")
     scenes = [load_scene(p) for p in _scene_files(args.scenes)]
     bad = [s.name for s in scenes if s.defenders_real is None]
     if bad:

@@ -189,3 +189,24 @@ def test_params_file_physics_win_over_the_defence_defaults(tmp_path):
                  "--trace", str(trace)]) == 0
     world = json.loads(trace.with_suffix(".meta.json").read_text())["world"]
     assert (world["vmax"], world["a_max"]) == (5.0, 4.4)
+
+
+def test_calibrate_checks_its_outputs_before_fitting(tmp_path, capsys, monkeypatch):
+    from rink_sim.calibrate import cv
+    from rink_sim.cli.main import main
+
+    def never(*a, **k):
+        raise AssertionError("fitting started before the outputs were checked")
+
+    monkeypatch.setattr(cv, "cross_validate", never)
+    monkeypatch.setattr(cv, "fit_fold", never)
+    scene = save_scene(real_scene(), tmp_path / "tiny.json")
+    missing = tmp_path / "no-such-folder" / "model.json"
+    assert main(["calibrate", "--scenes", str(scene), "--cv", "game", "-o", str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert "does not exist" in err and "no-such-folder" in err
+    (tmp_path / "model.cv.png").mkdir()  # a folder where the CV chart would go
+    assert main(["calibrate", "--scenes", str(scene), "--cv", "game",
+                 "-o", str(tmp_path / "model.json")]) == 2
+    assert "model.cv.png" in capsys.readouterr().err
+    assert not (tmp_path / "model.json").exists()
