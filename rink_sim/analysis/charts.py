@@ -178,6 +178,13 @@ def _legend_columns(labels: Sequence[str], width_in: float) -> int:
     return max(1, min(len(labels), int(width_in * DPI * 0.95 // per_col)))
 
 
+def _labels_crowd(ax: Any, cats: Sequence[str]) -> bool:
+    """Would the category labels, set level, run into each other? (~5.5 px a character at the
+    tick font size against the axes' width shared by the categories.)"""
+    width_px = ax.get_position().width * ax.figure.get_figwidth() * DPI
+    return max(len(c) for c in cats) * 5.5 + 6 > width_px / max(len(cats), 1)
+
+
 def _draw_panel(ax: Any, panel: Panel, colors: dict[str, str], show_legend: bool) -> list[Any]:
     data = [_check_series(panel, s) for s in panel.series]
     handles = []
@@ -190,6 +197,11 @@ def _draw_panel(ax: Any, panel: Panel, colors: dict[str, str], show_legend: bool
             handles.append(ax.bar(at, y, width=width * 0.95, label=s.label,
                                   color=s.color or colors[s.label]))
         ax.set_xticks(range(len(cats)), labels=cats)
+        if _labels_crowd(ax, cats):
+            ax.tick_params(axis="x", labelrotation=40)
+            for t in ax.get_xticklabels():
+                t.set_horizontalalignment("right")
+                t.set_rotation_mode("anchor")
         ax.grid(True, axis="y", color="#e1e1e1", linewidth=0.8)
     else:
         for s, (x, y) in zip(panel.series, data, strict=True):

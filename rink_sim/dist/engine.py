@@ -212,7 +212,13 @@ def _run_dask(tasks: Sequence[Task], eng: Engine, report: Callable[[int], None])
             with _workers_ignore_ctrl_c():
                 cluster = LocalCluster(n_workers=min(eng.local_workers, len(tasks)),
                                        threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+                                       dashboard_address=None,
+                                       # the workers' own log lines are never the user's to read:
+                                       # a task's failure comes back through its future and is
+                                       # named by run_tasks; without this, a worker whose
+                                       # heartbeat outlives the scheduler on Ctrl-C prints a
+                                       # traceback under load
+                                       silence_logs=logging.CRITICAL)
                 client = Client(cluster)
         with client:
             args = _shared_args(client, tasks)

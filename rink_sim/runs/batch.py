@@ -168,12 +168,25 @@ def plot_batch(rows: Sequence[BatchRow], path: str | os.PathLike[str], title: st
     scenes = list(dict.fromkeys(r.scene for r in rows))
     runs = list(dict.fromkeys(_run_label(r) for r in rows))
     value = {(r.scene, _run_label(r)): r.summary for r in rows}
+    shown = short_names(scenes)
     panels = [Panel(head, "scene", unit, kind="bar",
-                    series=[Series(run, scenes,
+                    series=[Series(run, shown,
                                    np.asarray([value.get((sc, run), {}).get(key, math.nan)
                                                for sc in scenes], float)) for run in runs])
               for key, head, unit in PLOTTED_BATCH]
     return save_chart(panels, path, columns=2, title=title or None, legend="figure")
+
+
+def short_names(names: Sequence[str]) -> list[str]:
+    """``names`` without the words all of them start with (``bdc-2022-02-08-roc-...`` and
+    ``bdc-2022-02-12-...`` lose ``bdc-2022-02-``), so that bar labels stay readable; names that
+    would become equal, or empty, are kept whole."""
+    if len(names) < 2:
+        return list(names)
+    cut = len(os.path.commonprefix(list(names)))
+    cut = max((names[0].rfind(sep, 0, cut) + 1 for sep in "-_ ."), default=0)
+    out = [n[cut:] for n in names]
+    return out if all(out) and len(set(out)) == len(out) else list(names)
 
 
 def _run_label(r: BatchRow) -> str:

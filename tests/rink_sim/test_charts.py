@@ -127,3 +127,32 @@ def test_importing_the_package_does_not_load_matplotlib():
             "rink_sim.analysis.metrics_io; print('matplotlib' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_bar_labels_turn_only_when_they_would_run_into_each_other() -> None:
+    from matplotlib.figure import Figure
+
+    from rink_sim.analysis.charts import _labels_crowd
+
+    fig = Figure(figsize=PANEL_SIZE_IN, dpi=DPI)
+    ax = fig.subplots()
+    # the axes' width in pixels, shared by the categories, against ~5.5 px a character
+    width_px = ax.get_position().width * PANEL_SIZE_IN[0] * DPI
+    assert not _labels_crowd(ax, ["paper", "static", "shadow"])
+    fits = int((width_px / 15 - 6) / 5.5)  # the longest label 15 categories leave room for
+    assert not _labels_crowd(ax, ["x" * fits] * 15)
+    assert _labels_crowd(ax, ["x" * (fits + 1)] * 15)
+    assert _labels_crowd(ax, ["08-roc-at-finland-p1-pp1"] * 15)
+
+
+def test_batch_bar_labels_drop_the_words_every_scene_starts_with() -> None:
+    from rink_sim.runs.batch import short_names
+
+    assert short_names(["bdc-2022-02-08-roc-at-finland-p1-pp1",
+                        "bdc-2022-02-12-switzerland-at-roc-p3-pp3"]) == [
+        "08-roc-at-finland-p1-pp1", "12-switzerland-at-roc-p3-pp3"]
+    # the cut falls on a separator, never inside a word
+    assert short_names(["game-p1-pp1", "game-p1-pp2"]) == ["pp1", "pp2"]
+    assert short_names(["finland", "finnish"]) == ["finland", "finnish"]
+    assert short_names(["a-b", "a-b"]) == ["a-b", "a-b"]  # would be equal: kept whole
+    assert short_names(["only-one"]) == ["only-one"]
