@@ -15,6 +15,7 @@ from rink_sim.analysis.measures import GOAL_SIDE_RADIUS, HOUSE_RADIUS, LANE_RADI
 from rink_sim.analysis.metrics import PER_FRAME_COLUMNS, Metrics, evaluate_trace
 from rink_sim.atomic import atomic_open
 from rink_sim.sim.scene import Scene
+from rink_sim.sim.trace import Trace
 
 
 # ---------------------------------------------------------------- outputs
@@ -135,8 +136,9 @@ def format_table(metrics: Metrics) -> str:
     return "\n".join(lines)
 
 
-def evaluate_and_write(trace_path: str | Path, scene: Scene | None = None
-                       ) -> tuple[Metrics, list[Path]]:
-    """:func:`evaluate_trace`, then :func:`write_metrics` beside the trace."""
-    m = evaluate_trace(trace_path, scene)
+def evaluate_and_write(trace_path: str | Path, scene: Scene | None = None,
+                       trace: Trace | None = None) -> tuple[Metrics, list[Path]]:
+    """:func:`evaluate_trace`, then :func:`write_metrics` beside the trace; ``trace``: that
+    trace already read (:func:`rink_sim.sim.trace.read_trace`), so it is not read again."""
+    m = evaluate_trace(trace_path, scene, trace=trace)
     return m, write_metrics(m, metrics_stem(trace_path))

@@ -4,7 +4,8 @@ The renderer reads frames; it never touches the physics (no pymunk here). It dra
 
 1. the static layers (:mod:`rink_sim.render.rink`, pre-rendered once): ice, house area Y, markings;
 2. the density φ of the frame (paper eqs. 21-29) as a translucent heatmap over the ice where φ
-   lives (x <= the half line), under the markings;
+   lives (x <= the half line), under the markings (:mod:`rink_sim.render.heat`: a bilinear
+   resize and one table lookup per pixel);
 3. the Voronoi cell edges of the defenders (eq. 2), the pass-cut lanes puck holder -> receiver with
    the CBF ellipse of each paired defender (eqs. 30-35, Alg. 2), short trails, the recorded
    defenders as hollow dashed "ghosts" with their jerseys, each linked to its matched simulated
@@ -15,8 +16,8 @@ The renderer reads frames; it never touches the physics (no pymunk here). It dra
 4. the clock in the title bar (scene name, p and the legend are static).
 
 The static layers, discs and text are antialiased; the dynamic lines only with ``antialias``
-(drawn at twice the frame size and box-filtered down), which ``benchmarks/bench_render.py`` shows
-costs about as much as all the rest of the drawing.
+(drawn at twice the frame size and box-filtered down), which costs about as much as all the rest
+of the drawing.
 """
 
 from __future__ import annotations
@@ -28,18 +29,19 @@ from typing import TYPE_CHECKING
 import numpy as np
 from PIL import Image, ImageChops, ImageDraw
 
-from rink_sim.errors import ConfigError
 from rink_sim.render import links as lk
 from rink_sim.render import marks
 from rink_sim.render import style as st
 from rink_sim.render.geometry import (
     Layout,
     PixelTransform,
+    density_layout,
     make_layout,
     make_zone_layout,
     voronoi_cells,
     voronoi_edges,
 )
+from rink_sim.render.heat import HeatLayer
 from rink_sim.render.options import RenderOptions
 from rink_sim.render.overlay import draw_bars, draw_clock
 from rink_sim.render.rink import StaticLayers, build_static_layers
@@ -85,16 +87,18 @@ class Renderer:
         self._real_ids = tuple(real_ids)
         self._att_labels: dict[tuple[str, ...], dict[str, str]] = {}
         if phi_layout is None:  # the grid the controller builds for this rink
-            from controllers.density import DensityGrid
-            from controllers.params import Params
-
             geom = geometry if geometry is not None else rink.density_geometry()
-            phi_layout = DensityGrid(rink.outline, Params(grid=grid), geom).layout
+            phi_layout = density_layout(rink, geom, grid)
         self.phi_layout = phi_layout
         in_house = geometry.in_house if geometry is not None else None
         self._in_house = in_house
+        self._house_bounds = None
+        if geometry is not None:  # Y lies in its circle (eq. 26)
+            (hx, hy), hr = geometry.house_centre, geometry.house_radius
+            self._house_bounds = (hx - hr, hx + hr, hy - hr, hy + hr)
         self._static: StaticLayers = build_static_layers(rink, self.layout, in_house,
-                                                         house_visible=opts.house)
+                                                         house_visible=opts.house,
+                                                         house_bounds=self._house_bounds)
         self._ss = 2 if opts.antialias else 1
         u = self.layout.unit * self._ss * self.layout.zoom  # marks zoom with the view
         r = 12.0 * u
@@ -113,27 +117,11 @@ class Renderer:
         self._id_size = max(6, int(round(11.5 * u)))
         self._labelled: dict[tuple[str, str], st.Sprite] = {}
         self._tags: dict[tuple[str, bool], st.Sprite] = {}
-        self._lut = np.array(st.phi_colormap(), dtype=np.uint8).ravel().tolist()
-        self._alpha_lut = st.phi_alpha().tolist()
         self._backgrounds: dict[tuple[bool, bool], Image.Image] = {}
-        # pixel edges of the grid's columns (left to right) and of its rows top to bottom, i.e.
-        # of the rows of phi[::-1]
-        x_lo, _, _, y_hi = phi_layout.extent
-        h = phi_layout.h
-        self._col_px = np.round(self.transform.to_px(np.column_stack(
-            [x_lo + h * np.arange(phi_layout.nx + 1), np.zeros(phi_layout.nx + 1)]))[:, 0])
-        self._row_px = np.round(self.transform.to_px(np.column_stack(
-            [np.zeros(phi_layout.ny + 1), y_hi - h * np.arange(phi_layout.ny + 1)]))[:, 1])
-        self._col_px, self._row_px = self._col_px.astype(int), self._row_px.astype(int)
-        self._heat_box = (int(self._col_px[0]), int(self._row_px[0]), int(self._col_px[-1]),
-                          int(self._row_px[-1]))
         keep = self._static.ice_mask
         if opts.markings:
             keep = ImageChops.multiply(keep, ImageChops.invert(self._static.marks_alpha))
-        self._heat_keep = keep.crop(self._heat_box)
-        # columns past the frame's right edge (the zone view) are never drawn
-        self._last_col = min(int(phi_layout.nx),
-                             int(np.searchsorted(self._col_px, self.layout.width)))
+        self._heat = HeatLayer(phi_layout, self.transform, self.layout.width, keep)
 
     # ------------------------------------------------------------------ public
     @property
@@ -156,11 +144,17 @@ class Renderer:
 
         Returns an (H, W, 3) uint8 array.
         """
+        return np.asarray(self.render_image(frame, history))
+
+    def render_image(self, frame: TraceFrame, history: Sequence[TraceFrame] = ()) -> Image.Image:
+        """:meth:`render` as a new RGB image of :attr:`size`, which
+        :meth:`~rink_sim.render.video.Mp4Writer.append` takes without the copy into an array."""
         opts = self.options
-        img = self._background(frame.real_def_pos is not None and opts.ghosts,
-                               frame.goalie is not None and opts.goalie).copy()
+        background = self._background(frame.real_def_pos is not None and opts.ghosts,
+                                      frame.goalie is not None and opts.goalie)
+        img = background.copy()
         if opts.heatmap and frame.phi is not None:
-            self._paste_heatmap(img, np.asarray(frame.phi))
+            self._heat.paste(img, np.asarray(frame.phi), background)
         ss = self._ss
         canvas = img.resize((img.width * ss, img.height * ss), Image.Resampling.NEAREST) \
             if ss > 1 else img
@@ -168,7 +162,7 @@ class Renderer:
         if ss > 1:
             canvas = canvas.reduce(ss)
         draw_clock(canvas, self.layout, frame.t, frame.frame)
-        return np.asarray(canvas)
+        return canvas
 
     # ------------------------------------------------------------------ static
     def _background(self, with_ghosts: bool, with_goalie: bool = False) -> Image.Image:
@@ -180,38 +174,6 @@ class Renderer:
             self._backgrounds[key] = base
         return self._backgrounds[key]
 
-    # ------------------------------------------------------------------ heatmap
-    def _paste_heatmap(self, img: Image.Image, phi: np.ndarray) -> None:
-        """Blend the colourised φ (normalised by its peak) over the ice, under the markings."""
-        if phi.shape != self.phi_layout.shape:
-            raise ConfigError(
-                f"render: TraceFrame.phi has shape {phi.shape}; the renderer expects the density "
-                f"grid's {self.phi_layout.shape} (pass grid=params.grid or phi_layout to Renderer)"
-            )
-        peak = float(phi.max())
-        if not np.isfinite(peak):  # tolerate NaN / inf cells: they show as no density
-            phi = np.where(np.isfinite(phi), phi, 0.0)
-            peak = float(phi.max())
-        if not peak > 0:
-            return
-        idx = (np.clip(phi[::-1], 0.0, peak) * (255.0 / peak)).astype(np.uint8)
-        # only the cells that show, plus one zero cell around them for the bilinear fade
-        rows, cols = np.flatnonzero(idx.any(axis=1)), np.flatnonzero(idx.any(axis=0))
-        r0, r1 = max(0, rows[0] - 1), min(idx.shape[0], rows[-1] + 2)
-        c0, c1 = max(0, cols[0] - 1), min(idx.shape[1], cols[-1] + 2, self._last_col)
-        box = (int(self._col_px[c0]), int(self._row_px[r0]), int(self._col_px[c1]),
-               int(self._row_px[r1]))
-        if box[2] <= box[0] or box[3] <= box[1]:
-            return
-        big = Image.fromarray(np.ascontiguousarray(idx[r0:r1, c0:c1]), "L").resize(
-            (box[2] - box[0], box[3] - box[1]), Image.Resampling.BILINEAR)
-        # opacity by density, zero off the ice and under the markings (which stay on top)
-        ox, oy = self._heat_box[:2]
-        keep = self._heat_keep.crop((box[0] - ox, box[1] - oy, box[2] - ox, box[3] - oy))
-        alpha = ImageChops.multiply(big.point(self._alpha_lut), keep)
-        big.putpalette(self._lut)
-        img.paste(big.convert("RGB"), box, alpha)
-
     # ------------------------------------------------------------------ dynamic
     def _draw_dynamic(self, canvas: Image.Image, fr: TraceFrame,
                       history: Sequence[TraceFrame]) -> None:
@@ -222,6 +184,8 @@ class Renderer:
         def_pos = np.asarray(fr.def_pos, dtype=float).reshape(-1, 2)
         att_pos = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2)
         att_ok = np.all(np.isfinite(att_pos), axis=1)
+        def_ok = np.all(np.isfinite(def_pos), axis=1)
+        def_px, att_px = tf.to_px(def_pos), tf.to_px(att_pos)  # every player at once
         holder = fr.attacker_ids.index(fr.puck_holder) \
             if fr.puck_holder in fr.attacker_ids else None
         if holder is not None and not att_ok[holder]:
@@ -251,41 +215,43 @@ class Renderer:
                 pairs = lk.match_pairs(def_pos, ghosts)
                 if pairs:
                     self._draw_links(d, tf, u, def_pos, ghosts, pairs)
-            for k, q in enumerate(ghosts):
-                if np.all(np.isfinite(q)):
-                    label = self._real_labels.get(self._real_ids[k], "") \
-                        if k < len(self._real_ids) else ""
-                    self._player(canvas, tf, q, "ghost", label)
+            ghost_px = tf.to_px(ghosts)
+            for k in np.flatnonzero(np.all(np.isfinite(ghosts), axis=1)).tolist():
+                label = self._real_labels.get(self._real_ids[k], "") \
+                    if k < len(self._real_ids) else ""
+                self._player(canvas, ghost_px[k], "ghost", label)
 
         if opts.arrows:
             vel_d = np.asarray(fr.def_vel, dtype=float).reshape(-1, 2)
             vel_a = np.asarray(fr.att_vel, dtype=float).reshape(-1, 2)
-            for pos, vel, team in ((def_pos, vel_d, "def"), (att_pos, vel_a, "att")):
-                for i, (q, v) in enumerate(zip(pos, vel, strict=True)):
-                    if np.all(np.isfinite(q)) and np.all(np.isfinite(v)):
-                        col = st.DEFENDER if team == "def" else \
-                            st.PUCK_HOLDER if i == holder else st.ATTACKER
-                        a, b = tf.to_px(np.array([q, q + v * opts.arrow_seconds]))
-                        marks.draw_arrow(d, a, b, self._radius, u, col)
+            for pos, px, vel, team in ((def_pos, def_px, vel_d, "def"),
+                                       (att_pos, att_px, vel_a, "att")):
+                if len(pos) != len(vel):
+                    raise ValueError(f"frame {fr.frame}: {len(pos)} positions, {len(vel)} "
+                                     "velocities")
+                ends = tf.to_px(pos + vel * opts.arrow_seconds)
+                ok = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(vel), axis=1)
+                for i in np.flatnonzero(ok).tolist():
+                    col = st.DEFENDER if team == "def" else \
+                        st.PUCK_HOLDER if i == holder else st.ATTACKER
+                    marks.draw_arrow(d, px[i], ends[i], self._radius, u, col)
 
         # the puck under the players: hidden while carried (the holder is orange), seen in flight
         if fr.puck is not None and np.all(np.isfinite(fr.puck)):
             self._sprites["puck"].paste(canvas, tuple(tf.to_px(np.asarray(fr.puck, dtype=float))))
 
         if opts.goalie and fr.goalie is not None and np.all(np.isfinite(fr.goalie)):
-            self._player(canvas, tf, np.asarray(fr.goalie, dtype=float), "goalie", "G")
+            self._player(canvas, tf.to_px(np.asarray(fr.goalie, dtype=float)), "goalie", "G")
         labels = self._att_labels.get(fr.attacker_ids)
         if labels is None:
             labels = self._att_labels[fr.attacker_ids] = lk.short_labels(fr.attacker_ids)
-        for i, q in enumerate(att_pos):
-            if att_ok[i]:
-                key = "puck_holder" if i == holder else "att"
-                self._player(canvas, tf, q, key, labels[fr.attacker_ids[i]])
-        for i, q in enumerate(def_pos):
-            if np.all(np.isfinite(q)):
-                if opts.passcut and holder is not None and fr.passcut_target[i] is not None:
-                    self._sprites["halo"].paste(canvas, tuple(tf.to_px(q)))  # cutting a lane
-                self._player(canvas, tf, q, "def", fr.defender_ids[i])
+        for i in np.flatnonzero(att_ok).tolist():
+            key = "puck_holder" if i == holder else "att"
+            self._player(canvas, att_px[i], key, labels[fr.attacker_ids[i]])
+        for i in np.flatnonzero(def_ok).tolist():
+            if opts.passcut and holder is not None and fr.passcut_target[i] is not None:
+                self._sprites["halo"].paste(canvas, tuple(def_px[i]))  # cutting a lane
+            self._player(canvas, def_px[i], "def", fr.defender_ids[i])
         if opts.headings:
             self._draw_headings(d, tf, fr, def_pos, att_pos, ghosts, holder)
         if pairs:
@@ -299,14 +265,13 @@ class Renderer:
         r = self._radius
         dh = (np.asarray(fr.def_heading, float) if fr.def_heading is not None
               else velocity_heading(fr.def_vel))
-        for q, h in zip(def_pos, dh, strict=True):
-            marks.draw_heading(d, tf, q, float(h), r, st.DEFENDER)
-        for i, (q, h) in enumerate(zip(att_pos, velocity_heading(fr.att_vel), strict=True)):
-            marks.draw_heading(d, tf, q, float(h), r,
-                               st.PUCK_HOLDER if i == holder else st.ATTACKER)
+        marks.draw_headings(d, tf, def_pos, dh, r, [st.DEFENDER] * len(def_pos))
+        marks.draw_headings(d, tf, att_pos, velocity_heading(fr.att_vel), r,
+                            [st.PUCK_HOLDER if i == holder else st.ATTACKER
+                             for i in range(len(att_pos))])
         if len(ghosts) and fr.real_def_heading is not None:
-            for q, h in zip(ghosts, np.asarray(fr.real_def_heading, float), strict=False):
-                marks.draw_heading(d, tf, q, float(h), r, st.GHOST)
+            marks.draw_headings(d, tf, ghosts, np.asarray(fr.real_def_heading, float), r,
+                                [st.GHOST] * len(ghosts))
 
     def _draw_links(self, d: ImageDraw.ImageDraw, tf: PixelTransform, u: float,
                     def_pos: np.ndarray, ghosts: np.ndarray, pairs: list[lk.Link]) -> None:
@@ -349,10 +314,9 @@ class Renderer:
             if box is not None:
                 sprite.paste(canvas, ((box[0] + box[2]) / 2, (box[1] + box[3]) / 2))
 
-    def _player(self, canvas: Image.Image, tf: PixelTransform, q: np.ndarray, key: str,
-                label: str) -> None:
-        """Paste the player's disc (with its id, pre-rendered once per player) centred on ``q``."""
-        c = tf.to_px(q)
+    def _player(self, canvas: Image.Image, c: np.ndarray, key: str, label: str) -> None:
+        """Paste the player's disc (with its id, pre-rendered once per player) centred on the
+        pixel ``c``."""
         if not self.options.ids or not label:
             self._sprites[key].paste(canvas, (c[0], c[1]))
             return
