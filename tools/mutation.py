@@ -41,7 +41,7 @@ PACKAGES: dict[str, dict[str, list[str]]] = {
                   "tests/rink_sim/test_physics_params.py", "tests/rink_sim/test_world_params.py",
                   "tests/rink_sim/test_absent_attackers.py",
                   "tests/rink_sim/test_simulation_loop.py", "tests/rink_sim/test_skater.py",
-                  "tests/rink_sim/test_skating_params.py"],
+                  "tests/rink_sim/test_skating_params.py", "tests/rink_sim/test_skater_runs.py"],
     },
 }
 DIGITS = "1470258369"

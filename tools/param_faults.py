@@ -36,6 +36,7 @@ WIRING_TESTS = [
     "tests/rink_sim/test_physics_params.py",
     "tests/rink_sim/test_params_runs.py",
     "tests/rink_sim/test_skating_params.py",
+    "tests/rink_sim/test_skater_runs.py",
 ]
 
 
