@@ -219,3 +219,36 @@ def test_filter_meets_the_kkt_conditions_of_the_whole_qp(seed, n, m, warm):
     A, b, w, _ = f.dense(res.rows, res.movers)
     u = res.u[res.movers].ravel()
     assert kkt_holds(A, b, w, f.safety.slack_quadratic, un[res.movers].ravel(), u, tol=1e-5)
+
+
+def test_qp_set_joins_a_group_through_a_satisfied_pair_row():
+    """D0 drives into the end boards, D1 stands 1.2 m beside it (their pair row holds): the
+    group of D0 is {0, 1} all the same, D2 far away stays out."""
+    f = make()
+    x = np.array([[1.0, 20.0], [1.0, 21.2], [40.0, 15.0]])
+    un = np.array([[-2.0, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    rows = f.rows(x, np.zeros((0, 2)), np.zeros((0, 2)), None, np.full(3, -1))
+    slack = rows.violation(un)
+    pair = rows.kind == Kind.DEFENDERS
+    assert pair.any() and not np.any(slack[pair] > 1e-6)
+    assert f._qp_set(un, rows, slack).tolist() == [0, 1]
+
+
+def test_messages_name_the_class():
+    with pytest.raises(ValueError, match="^SafetyFilter: outline has repeated vertices$"):
+        SafetyFilter(Params(), None, np.array([[0, 0], [1, 0], [1, 0], [1, 1], [0, 1.0]]))
+    with pytest.raises(ValueError, match="^SafetyFilter: outline must be convex"):
+        SafetyFilter(Params(), None, np.array([[0, 0], [0, 1], [1, 1], [1, 0.0]]))
+
+
+@pytest.mark.parametrize("gap", [0.49, 0.51, 0.55, 0.6])
+def test_screen_near_a_goal_frame_agrees_with_the_rows(gap):
+    """A defender at distance ``gap`` from a goal-frame segment, still: the screen says safe
+    exactly when the segment row (clearance r + r_post + m_b = 0.5 m) holds at u = 0."""
+    f = make()
+    x = np.array([[3.0 - gap, 15.0]])  # left of the segment x = 3, 13 <= y <= 17
+    u = np.zeros((1, 2))
+    rows = f.rows(x, np.zeros((0, 2)), np.zeros((0, 2)), None, np.full(1, -1))
+    holds = not np.any(rows.violation(u)[rows.kind == Kind.SEGMENTS] > f.safety.tol)
+    assert holds == (gap >= 0.5)
+    assert f.already_safe(x, np.zeros((0, 2)), np.zeros((0, 2)), u) == holds
