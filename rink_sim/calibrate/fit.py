@@ -33,7 +33,19 @@ from rink_sim.calibrate.windows import (
     sub_scene,
     zone_windows,
 )
-from rink_sim.defences.calibrated import N_FEAT, CalibratedDefence, FormationModel, features
+from rink_sim.defences.attack_memory import (
+    DEFAULT_INPUTS,
+    AttackerMemory,
+    PuckFilter,
+    blend_weight,
+)
+from rink_sim.defences.calibrated import (
+    N_FEAT,
+    CalibratedDefence,
+    FormationModel,
+    features,
+    remembered,
+)
 from rink_sim.dist.engine import Engine, Task, run_tasks
 from rink_sim.sim.scene import Scene
 
@@ -54,6 +66,10 @@ POLICY_CANDIDATES: tuple[dict[str, float], ...] = (
 ROBUST_EPS = 0.5
 """Metres: matches closer than this weigh as much as one at this distance (the IRLS floor)."""
 LAM_GRID = (30.0, 100.0, 300.0, 1000.0)
+INPUTS: dict[str, float] = {"hold": 0.0, "extrap": 0.0, "soft": 10.0, "fade": 0.0,
+                            "puck_tau": 0.0}
+"""The attacker memory and soft mirror the fit gives its models (see
+:mod:`rink_sim.defences.attack_memory`)."""
 
 
 def goal_of(scene: Scene) -> np.ndarray:
@@ -76,16 +92,25 @@ class Design(NamedTuple):
     win: np.ndarray
     """(N,) frames of the in-zone windows (:func:`~rink_sim.calibrate.windows.zone_windows`):
     scored on"""
+    Alt: np.ndarray
+    """(N, N_FEAT) the features in the other frame (mirror sign −S), for the soft mirror"""
+    Dy: np.ndarray
+    """(N,) the attackers' centroid's y offset from the middle [m]"""
 
-    def part(self, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(Phi, S, R) of the rows ``sel``."""
-        return self.Phi[sel], self.S[sel], self.R[sel]
+    def part(self, sel: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(Phi, S, R, Alt, Dy) of the rows ``sel``."""
+        return self.Phi[sel], self.S[sel], self.R[sel], self.Alt[sel], self.Dy[sel]
 
 
-def design(scenes: Sequence[Scene]) -> Design:
-    """The :class:`Design` of ``scenes`` (imported power plays)."""
-    P, S, R, Z, Wn = [], [], [], [], []
+def design(scenes: Sequence[Scene], inputs: dict[str, float] | None = None) -> Design:
+    """The :class:`Design` of ``scenes`` (imported power plays); ``inputs``: the model's
+    attacker memory (:class:`~rink_sim.defences.attack_memory.AttackerMemory`, run over each
+    power play's frames as the defence runs it)."""
+    inp = {**DEFAULT_INPUTS, **(inputs or {})}
+    P, S, R, Z, Wn, A, D = [], [], [], [], [], [], []
     for sc in scenes:
+        mem = AttackerMemory(inp["hold"], inp["extrap"], 1.0 / sc.fps, inp["fade"])
+        pf = PuckFilter(inp["puck_tau"], 1.0 / sc.fps)
         assert sc.defenders_real is not None
         goal, width = goal_of(sc), sc.rink.width
         zone = in_zone_mask(sc)
@@ -95,7 +120,8 @@ def design(scenes: Sequence[Scene]) -> Design:
         ids = sc.attacker_ids
         for k in range(sc.n_frames):
             pres = np.all(np.isfinite(sc.attackers[k]), axis=1)
-            if not pres.any():
+            pts, wts = remembered(mem, sc.attackers[k], inp)
+            if not len(pts):
                 continue
             h = sc.puck_holder[k]
             puck = None
@@ -103,7 +129,10 @@ def design(scenes: Sequence[Scene]) -> Design:
                 puck = sc.attackers[k, ids.index(h)]
             elif sc.puck is not None and np.all(np.isfinite(sc.puck[k])):
                 puck = sc.puck[k]
-            phi, s = features(sc.attackers[k, pres], puck, goal, width)
+            pk = pf.update(puck)
+            phi, s = features(pts, pk, goal, width, None, wts)
+            A.append(features(pts, pk, goal, width, -s, wts)[0])
+            D.append(float(np.average(pts[:, 1], weights=wts)) - width / 2.0)
             rr = np.full((NMAX, 2), np.nan)
             seen = sc.defenders_real[k][np.all(np.isfinite(sc.defenders_real[k]), axis=1)]
             rr[:min(len(seen), NMAX)] = seen[:NMAX]
@@ -114,8 +143,9 @@ def design(scenes: Sequence[Scene]) -> Design:
             Wn.append(win[k])
     if not P:
         return Design(np.zeros((0, N_FEAT)), np.zeros(0), np.zeros((0, NMAX, 2)),
-                      np.zeros(0, bool), np.zeros(0, bool))
-    return Design(np.array(P), np.array(S), np.array(R), np.array(Z, bool), np.array(Wn, bool))
+                      np.zeros(0, bool), np.zeros(0, bool), np.zeros((0, N_FEAT)), np.zeros(0))
+    return Design(np.array(P), np.array(S), np.array(R), np.array(Z, bool), np.array(Wn, bool),
+                  np.array(A), np.array(D))
 
 
 def _batch_assign(cost: np.ndarray) -> np.ndarray:
@@ -175,36 +205,78 @@ def mirrored(R: np.ndarray, S: np.ndarray, width: float) -> np.ndarray:
     return Rm
 
 
+def soft_rows(Z: np.ndarray, S: np.ndarray, Zalt: np.ndarray, Dy: np.ndarray, soft: float
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """(Ax, Ay): the design rows of the slots' x and (y − yc) on the rink for standardised
+    features ``Z`` (mirror sign ``S``) and ``Zalt`` (sign −S): the two frames' predictions
+    blended with the weight of :func:`~rink_sim.defences.attack_memory.blend_weight`
+    (``soft`` 0: the hard mirror, Ax = Z, Ay = S·Z)."""
+    w = np.array([blend_weight(float(d), soft) for d in Dy])
+    up = np.where((S > 0)[:, None], Z, Zalt)
+    down = np.where((S > 0)[:, None], Zalt, Z)
+    return w[:, None] * up + (1 - w[:, None]) * down, w[:, None] * up - (1 - w[:, None]) * down
+
+
 def fit_arrays(Phi: np.ndarray, S: np.ndarray, R: np.ndarray, width: float, lam: float = 10.0,
-               iters: int = 25, K: int = K_SLOTS, eps: float = ROBUST_EPS
+               iters: int = 25, K: int = K_SLOTS, eps: float = ROBUST_EPS,
+               Alt: np.ndarray | None = None, Dy: np.ndarray | None = None, soft: float = 0.0
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(W, mu, sd) of the alternating assignment regression (see the module doc): after the
     first pass each match is weighted by 1 / max(its distance, ``eps``) (iteratively reweighted
-    least squares: the fit minimises the sum of distances, as the score does, not of squares)."""
+    least squares: the fit minimises the sum of distances, as the score does, not of squares).
+    With ``soft`` > 0 (and ``Alt``, ``Dy``) the slots are fitted as the soft mirror predicts
+    them (:func:`soft_rows`), on the rink (y − yc); else in the mirrored frame."""
     n, f = Phi.shape
     Z, mu, sd = _standardise(Phi)
-    Rm = mirrored(R, S, width)
     cx, cy = Phi[:, 1] * 10.0, Phi[:, 2] * 10.0
+    if soft > 0 and Alt is not None and Dy is not None:
+        za = (Alt - mu) / sd
+        za[:, 0] = 1.0
+        Ax, Ay = soft_rows(Z, S, za, Dy, soft)
+        T = R.copy()
+        T[..., 1] = R[..., 1] - width / 2.0
+        sy = S
+    else:
+        Ax = Ay = Z
+        T = mirrored(R, S, width)
+        sy = np.ones(n)
     box = np.array([[-4.0, 3.0], [-4.0, -3.0], [2.0, 4.0], [2.0, -4.0], [-6.0, 0.0]])[:K]
-    slots = np.stack([np.stack([cx + o[0], cy + o[1]], 1) for o in box], 1)
+    slots = np.stack([np.stack([cx + o[0], sy * (cy + o[1])], 1) for o in box], 1)
     reg = lam * np.eye(f)
     reg[0, 0] = 1e-6
     W = np.zeros((f, 2 * K))
     for it in range(iters):
-        owner = match(Rm, slots)
+        owner = match(T, slots)
         Wn = W.copy()
         for k in range(K):
             rows, js = np.nonzero(owner == k)
             if len(rows) < f:
                 continue
-            A, Y = Z[rows], Rm[rows, js]
+            Y = T[rows, js]
             w = (1.0 / np.maximum(np.hypot(*(Y - slots[rows, k]).T), eps) if it
                  else np.ones(len(rows)))
-            Aw = A * w[:, None]
-            Wn[:, 2 * k:2 * k + 2] = np.linalg.solve(Aw.T @ A + reg * w.mean(), Aw.T @ Y)
+            for c, A in ((0, Ax[rows]), (1, Ay[rows])):
+                Aw = A * w[:, None]
+                Wn[:, 2 * k + c] = np.linalg.solve(Aw.T @ A + reg * w.mean(), Aw.T @ Y[:, c])
         W = Wn
-        slots = (Z @ W).reshape(n, K, 2)
+        slots = np.stack([Ax @ W[:, 0::2], Ay @ W[:, 1::2]], 2)
     return W, mu, sd
+
+
+def predict_rows(W: np.ndarray, mu: np.ndarray, sd: np.ndarray, rows: tuple[np.ndarray, ...],
+                 width: float, soft: float) -> tuple[np.ndarray, np.ndarray]:
+    """(targets, slots) in a common frame for the design ``rows`` (:meth:`Design.part`)."""
+    Phi, S, R, Alt, Dy = rows
+    z = (Phi - mu) / sd
+    z[:, 0] = 1.0
+    if soft <= 0:
+        return mirrored(R, S, width), (z @ W).reshape(len(z), -1, 2)
+    za = (Alt - mu) / sd
+    za[:, 0] = 1.0
+    Ax, Ay = soft_rows(z, S, za, Dy, soft)
+    T = R.copy()
+    T[..., 1] = R[..., 1] - width / 2.0
+    return T, np.stack([Ax @ W[:, 0::2], Ay @ W[:, 1::2]], 2)
 
 
 def _game(name: str) -> str:
@@ -212,8 +284,8 @@ def _game(name: str) -> str:
     return m.group(1) if m else name
 
 
-def choose_lam(parts: dict[str, Design], width: float, grid: Sequence[float] = LAM_GRID
-               ) -> tuple[float, dict[str, float]]:
+def choose_lam(parts: dict[str, Design], width: float, grid: Sequence[float] = LAM_GRID,
+               soft: float = 0.0) -> tuple[float, dict[str, float]]:
     """The ridge weight of ``grid`` with the lowest inner leave-one-game-out score (slots
     placed directly, no dynamics, on the held-out game's in-zone window frames); ``parts``: the
     design of each training game. One game: the grid's middle value."""
@@ -225,12 +297,10 @@ def choose_lam(parts: dict[str, Design], width: float, grid: Sequence[float] = L
         tot, cnt = 0.0, 0
         for g in games:
             tr = [parts[h].part(parts[h].zone) for h in games if h != g]
-            Phi, S, R = (np.concatenate([p[i] for p in tr]) for i in range(3))
-            W, mu, sd = fit_arrays(Phi, S, R, width, lam)
-            Pt, St, Rt = parts[g].part(parts[g].win)
-            z = (Pt - mu) / sd
-            z[:, 0] = 1.0
-            md = frame_scores(mirrored(Rt, St, width), (z @ W).reshape(len(z), -1, 2))
+            Phi, S, R, Alt, Dy = (np.concatenate([p[i] for p in tr]) for i in range(5))
+            W, mu, sd = fit_arrays(Phi, S, R, width, lam, Alt=Alt, Dy=Dy, soft=soft)
+            md = frame_scores(*predict_rows(W, mu, sd, parts[g].part(parts[g].win), width,
+                                            soft))
             ok = np.isfinite(md)
             tot, cnt = tot + float(md[ok].sum()), cnt + int(ok.sum())
         scores[f"{lam:g}"] = round(tot / max(cnt, 1), 4)
@@ -239,23 +309,27 @@ def choose_lam(parts: dict[str, Design], width: float, grid: Sequence[float] = L
 
 
 def fit_model(scenes: Sequence[Scene], lam: float | None = None,
-              policy: dict[str, float] | None = None) -> FormationModel:
+              policy: dict[str, float] | None = None,
+              inputs: dict[str, float] | None = None) -> FormationModel:
     """The formation model fitted on ``scenes`` (imported power plays with real killers);
-    ``lam`` None: chosen by :func:`choose_lam` on ``scenes``."""
+    ``lam`` None: chosen by :func:`choose_lam` on ``scenes``; ``inputs``: the model's attacker
+    memory and mirror (default: :data:`INPUTS`)."""
+    inp = {**DEFAULT_INPUTS, **(INPUTS if inputs is None else inputs)}
     games = sorted({_game(s.name) for s in scenes})
-    parts = {g: design([s for s in scenes if _game(s.name) == g]) for g in games}
+    parts = {g: design([s for s in scenes if _game(s.name) == g], inp) for g in games}
     lam_scores: dict[str, float] = {}
     if lam is None:
-        lam, lam_scores = choose_lam(parts, scenes[0].rink.width)
+        lam, lam_scores = choose_lam(parts, scenes[0].rink.width, soft=inp["soft"])
     tr = [parts[g].part(parts[g].zone) for g in games]
-    Phi, S, R = (np.concatenate([p[i] for p in tr]) for i in range(3))
+    Phi, S, R, Alt, Dy = (np.concatenate([p[i] for p in tr]) for i in range(5))
     if len(Phi) < 2 * N_FEAT:
         raise ValueError(f"calibrate: {len(Phi)} in-zone frames with attackers; need >= "
                          f"{2 * N_FEAT}")
-    W, mu, sd = fit_arrays(Phi, S, R, scenes[0].rink.width, lam)
+    W, mu, sd = fit_arrays(Phi, S, R, scenes[0].rink.width, lam, Alt=Alt, Dy=Dy,
+                           soft=inp["soft"])
     info = {"frames": len(Phi), "killer_frames": int(np.all(np.isfinite(R), 2).any(1).sum()),
             "lam": lam, "lam_scores": lam_scores, "scenes": [s.name for s in scenes]}
-    return FormationModel(W, mu, sd, policy, PROVENANCE, info)
+    return FormationModel(W, mu, sd, policy, PROVENANCE, info, inp)
 
 
 def windows_of(scenes: Sequence[Scene]) -> list[Scene]:
@@ -266,7 +340,7 @@ def defence_factory(model: FormationModel):  # type: ignore[no-untyped-def]
     """``(scene, params, world) -> CalibratedDefence`` for :func:`rollout` (picklable data)."""
     def make(scene: Scene, params, world):  # type: ignore[no-untyped-def]
         return CalibratedDefence(model, goal_of(scene), scene.rink.width, world.vmax, scene.fps,
-                                 scene.puck)
+                                 scene.puck, attacker_track=scene.attackers)
     return make
 
 
@@ -297,7 +371,8 @@ def tune_policy(model: FormationModel, windows: Sequence[Scene], budget: int = 6
     grid = [dict(c) for c in POLICY_CANDIDATES[:max(1, budget)]]
     tasks = []
     for i, g in enumerate(grid):
-        m = FormationModel(model.W, model.mu, model.sd, g, model.provenance, model.info)
+        m = FormationModel(model.W, model.mu, model.sd, g, model.provenance, model.info,
+                           model.inputs)
         tasks.append(Task(f"policy-{i}", _candidate, (m.to_dict(), list(windows))))
     out = run_tasks(tasks, engine or Engine(workers=1), "rollout tuning", progress=False)
     scores = []
@@ -310,7 +385,8 @@ def tune_policy(model: FormationModel, windows: Sequence[Scene], budget: int = 6
     pol = {k: best[k] for k in grid[0]}
     info = {**model.info, "policy_scores": [{k: round(v, 4) for k, v in s.items()}
                                             for s in scores]}
-    return FormationModel(model.W, model.mu, model.sd, pol, model.provenance, info), scores
+    return (FormationModel(model.W, model.mu, model.sd, pol, model.provenance, info,
+                           model.inputs), scores)
 
 
 def placed(model: FormationModel, window: Scene) -> np.ndarray:
@@ -319,7 +395,8 @@ def placed(model: FormationModel, window: Scene) -> np.ndarray:
     open-loop part of the error)."""
     assert window.defenders_real is not None
     goal, width = goal_of(window), window.rink.width
-    d = CalibratedDefence(model, goal, width, 1.0, window.fps, window.puck)
+    d = CalibratedDefence(model, goal, width, 1.0, window.fps, window.puck,
+                          attacker_track=window.attackers)
     md = np.full(window.n_frames, np.nan)
     ids = window.attacker_ids
     for k in range(window.n_frames):

@@ -152,7 +152,7 @@ def _calibrated(scene: Scene, params: Params, wp: WorldParams,
 
     goal = np.asarray(scene.rink.density_geometry(params).goal, float)
     return CalibratedDefence(load_model(model), goal, scene.rink.width, wp.vmax, scene.fps,
-                             scene.puck, model or "")
+                             scene.puck, model or "", attacker_track=scene.attackers)
 
 
 CALIBRATED_SAFETY = {"alpha": 2.0}

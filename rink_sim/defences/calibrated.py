@@ -33,6 +33,12 @@ from typing import Any
 import numpy as np
 
 from controllers.command import Command, State
+from rink_sim.defences.attack_memory import (
+    DEFAULT_INPUTS,
+    AttackerMemory,
+    PuckFilter,
+    blend_weight,
+)
 from rink_sim.errors import ConfigError
 from rink_sim.sim.defence import command_towards
 
@@ -61,14 +67,21 @@ def assign(cost: np.ndarray) -> np.ndarray:
 
 
 def features(attackers: np.ndarray, puck: np.ndarray | None, goal: np.ndarray,
-             width: float) -> tuple[np.ndarray, float]:
-    """(phi (N_FEAT,), mirror sign s) of one frame with >= 1 attacker (see the module doc)."""
+             width: float, side: float | None = None,
+             weights: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """(phi (N_FEAT,), mirror sign s) of one frame with >= 1 attacker (see the module doc);
+    ``side`` forces the mirror sign (+1: as is, -1: mirrored)."""
     a = np.asarray(attackers, float).reshape(-1, 2)
     yc = width / 2.0
-    s = 1.0 if a[:, 1].mean() >= yc else -1.0
+    c = a.mean(0)
+    if weights is not None:  # weighted centroid; the others drawn towards it by 1 − w
+        w = np.asarray(weights, float)
+        c = (w[:, None] * a).sum(0) / w.sum()
+        a = c + w[:, None] * (a - c)
+    s = (1.0 if c[1] >= yc else -1.0) if side is None else float(side)
     am = a.copy()
     am[:, 1] = yc + s * (a[:, 1] - yc)
-    cm = am.mean(0)
+    cm = am.mean(0) if weights is None else np.array([c[0], yc + s * (c[1] - yc)])
     dg = np.hypot(am[:, 0] - goal[0], am[:, 1] - yc)
     g = am[int(np.argmin(dg))]
     if puck is not None:
@@ -79,11 +92,12 @@ def features(attackers: np.ndarray, puck: np.ndarray | None, goal: np.ndarray,
         p, known = cm, 0.0
     sx = float(a[:, 0].std()) if len(a) > 1 else 0.0
     sy = float(a[:, 1].std()) if len(a) > 1 else 0.0
+    n_att = len(a) if weights is None else float(np.sum(weights))
     x, y = cm[0] / 10.0, (cm[1] - yc) / 10.0
     phi = np.array([
         1.0, x, y, x * x, y * y, x * y,
         max(0.0, cm[0] - BLUE_LINE_X) / 10.0, max(0.0, cm[0] - HALF_LINE_X) / 10.0,
-        sx / 10.0, sy / 10.0, len(a) / 5.0,
+        sx / 10.0, sy / 10.0, n_att / 5.0,
         g[0] / 10.0, (g[1] - yc) / 10.0,
         am[:, 0].min() / 10.0, am[:, 0].max() / 10.0,
         known * (p[0] - cm[0]) / 10.0, known * (p[1] - cm[1]) / 10.0,
@@ -96,7 +110,8 @@ class FormationModel:
     """K role slots as linear functions of standardised attack features (mirrored frame)."""
 
     def __init__(self, W: Any, mu: Any, sd: Any, policy: dict[str, float] | None = None,
-                 provenance: str = "", info: dict[str, Any] | None = None) -> None:
+                 provenance: str = "", info: dict[str, Any] | None = None,
+                 inputs: dict[str, float] | None = None) -> None:
         self.W = np.asarray(W, float)
         self.mu = np.asarray(mu, float)
         self.sd = np.asarray(sd, float)
@@ -113,6 +128,12 @@ class FormationModel:
             raise ValueError(f"policy: unknown key {bad[0]!r}; allowed {sorted(DEFAULT_POLICY)}")
         if any(not np.isfinite(v) or v < 0 for v in self.policy.values()):
             raise ValueError(f"policy: {self.policy}; allowed finite values >= 0")
+        self.inputs = {**DEFAULT_INPUTS, **(inputs or {})}
+        bad = sorted(set(self.inputs) - set(DEFAULT_INPUTS))
+        if bad:
+            raise ValueError(f"inputs: unknown key {bad[0]!r}; allowed {sorted(DEFAULT_INPUTS)}")
+        if any(not np.isfinite(v) or v < 0 for v in self.inputs.values()):
+            raise ValueError(f"inputs: {self.inputs}; allowed finite values >= 0")
         self.provenance = provenance
         self.info = dict(info or {})
 
@@ -128,9 +149,31 @@ class FormationModel:
         out[:, 1] = width / 2.0 + s * out[:, 1]
         return out
 
+    def predict(self, attackers: np.ndarray, puck: np.ndarray | None, goal: np.ndarray,
+                width: float, weights: np.ndarray | None = None) -> np.ndarray:
+        """(K, 2) slots for the attackers (>= 1) and the puck: the mirrored frame's prediction,
+        or with ``inputs["soft"]`` > 0 both frames' blended (:mod:`.attack_memory`)."""
+        soft = self.inputs["soft"]
+        if soft <= 0:
+            return self.slots(*features(attackers, puck, goal, width, None, weights), width)
+        a = np.asarray(attackers, float).reshape(-1, 2)
+        wa = np.ones(len(a)) if weights is None else np.asarray(weights, float)
+        w = blend_weight(float((wa * a[:, 1]).sum() / wa.sum() - width / 2.0), soft)
+        zu, zd = (self.standardised(features(attackers, puck, goal, width, side, weights)[0])
+                  for side in (1.0, -1.0))
+        out = np.stack([(w * zu + (1 - w) * zd) @ self.W[:, 0::2],
+                        (w * zu - (1 - w) * zd) @ self.W[:, 1::2]], 1)
+        out[:, 1] += width / 2.0
+        return out
+
+    def standardised(self, phi: np.ndarray) -> np.ndarray:
+        z = (phi - self.mu) / self.sd
+        z[0] = 1.0
+        return z
+
     def to_dict(self) -> dict[str, Any]:
         return {"format": FORMAT, "provenance": self.provenance, "K": self.K,
-                "policy": self.policy, "info": self.info,
+                "policy": self.policy, "info": self.info, "inputs": self.inputs,
                 "W": np.round(self.W, 6).tolist(), "mu": np.round(self.mu, 6).tolist(),
                 "sd": np.round(self.sd, 6).tolist()}
 
@@ -144,7 +187,7 @@ class FormationModel:
             raise ConfigError(f"{where}: format {got!r}; allowed {FORMAT!r}")
         try:
             return cls(d["W"], d["mu"], d["sd"], d.get("policy"), d.get("provenance", ""),
-                       d.get("info"))
+                       d.get("info"), d.get("inputs"))
         except (KeyError, ValueError, TypeError) as e:
             raise ConfigError(f"{where}: bad model: {e}") from None
 
@@ -180,6 +223,17 @@ def puck_point(puck_track: np.ndarray | None, k: int, state: State) -> np.ndarra
     return None
 
 
+def remembered(mem: AttackerMemory, pos: np.ndarray, inputs: dict[str, float]
+               ) -> tuple[np.ndarray, np.ndarray | None]:
+    """(points, weights or None) of one frame ``pos`` (NaN rows: not seen) through ``mem``:
+    faded weights with ``inputs["fade"]`` > 0, else held positions (weights None)."""
+    if inputs["fade"] > 0:
+        return mem.update_weighted(pos)
+    if inputs["hold"] > 0:
+        return mem.update(pos), None
+    return pos[np.all(np.isfinite(pos), axis=1)], None
+
+
 class CalibratedDefence:
     """The formation model as a closed-loop defence (one instance per run)."""
 
@@ -187,16 +241,21 @@ class CalibratedDefence:
     last_phi = None
 
     def __init__(self, model: FormationModel, goal: np.ndarray, width: float, vmax: float,
-                 fps: float, puck_track: np.ndarray | None = None, model_path: str = "") -> None:
+                 fps: float, puck_track: np.ndarray | None = None, model_path: str = "",
+                 attacker_track: np.ndarray | None = None) -> None:
         self.model = model
         self.goal = np.asarray(goal, float)
         self.width = float(width)
         self.vmax = float(vmax)
         self.dt = 1.0 / float(fps)
         self.puck_track = puck_track
+        self.attacker_track = attacker_track
         self.model_path = model_path
         self.k = 0
-        self.memory: tuple[np.ndarray, float] | None = None
+        self.attack = AttackerMemory(model.inputs["hold"], model.inputs["extrap"], self.dt,
+                                     model.inputs["fade"])
+        self.puck_filter = PuckFilter(model.inputs["puck_tau"], self.dt)
+        self.memory: np.ndarray | None = None
         self.prev_cols: np.ndarray | None = None
         self.prev_t: np.ndarray | None = None
         self.last_targets: np.ndarray | None = None
@@ -204,12 +263,30 @@ class CalibratedDefence:
 
     def targets(self, state: State) -> np.ndarray | None:
         """(n, 2) slot points (before assignment) of this frame, or None (nothing seen yet)."""
-        if len(state.attackers):
-            self.memory = features(state.attackers, puck_point(self.puck_track, self.k, state),
-                                   self.goal, self.width)
+        pts, wts = self.seen_attackers(state)
+        if len(pts):
+            puck = self.puck_filter.update(puck_point(self.puck_track, self.k, state))
+            self.memory = self.model.predict(pts, puck, self.goal, self.width, wts)
         if self.memory is None:
             return None
-        return extend(self.model.slots(*self.memory, self.width), len(state.defenders), self.goal)
+        return extend(self.memory, len(state.defenders), self.goal)
+
+    def seen_attackers(self, state: State) -> tuple[np.ndarray, np.ndarray | None]:
+        """(points, weights or None) the features read: the attackers in ``state``, plus the
+        remembered ones when the model keeps a memory and the attack's track tells who is who
+        (the attackers present in the track at this frame, in track order, are those of
+        ``state``)."""
+        a = np.asarray(state.attackers, float).reshape(-1, 2)
+        tr = self.attacker_track
+        inp = self.model.inputs
+        if (inp["hold"] <= 0 and inp["fade"] <= 0) or tr is None or self.k >= len(tr):
+            return a, None
+        pres = np.all(np.isfinite(tr[self.k]), axis=1)
+        if int(pres.sum()) != len(a):
+            return a, None
+        pos = np.full((len(pres), 2), np.nan)
+        pos[pres] = a
+        return remembered(self.attack, pos, inp)
 
     def command(self, state: State) -> Command:
         d = np.asarray(state.defenders, float)
