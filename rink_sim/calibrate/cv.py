@@ -39,9 +39,12 @@ def game_of(scene: Scene) -> str:
     return m.group(1) if m else scene.name
 
 
-def fit_fold(train: Sequence[Scene], budget: int, engine: Engine | None) -> FormationModel:
-    """The calibrated defence's model from ``train`` only: fit, then rollout tuning."""
-    model = fit_model(train)
+def fit_fold(train: Sequence[Scene], budget: int, engine: Engine | None,
+             inputs: dict[str, float] | None = None) -> FormationModel:
+    """The calibrated defence's model from ``train`` only: fit (``inputs``: the model's
+    attacker memory and mirror, default :data:`~rink_sim.calibrate.fit.INPUTS`), then rollout
+    tuning."""
+    model = fit_model(train, inputs=inputs)
     if budget > 1:
         model, _ = tune_policy(model, windows_of(train), budget, engine)
     return model

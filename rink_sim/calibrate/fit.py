@@ -8,7 +8,9 @@ frames (:func:`~rink_sim.calibrate.windows.in_zone_mask`).
 **Fit** (:func:`fit_model`): alternating assignment regression. Slots start as a box around the
 attackers' centroid; then, ``iters`` times: per frame, the real killers seen are optimally matched
 to the current slot predictions; each slot is a ridge regression (``lam``; the constant is not
-penalised) of the standardised features onto the killers matched to it (mirrored frame).
+penalised) of the standardised features onto the killers matched to it (mirrored frame; with
+the soft mirror, :data:`INPUTS`, the x and y of each slot are solved on the soft mirror's design
+rows, :func:`~rink_sim.calibrate.slots.soft_rows`, against the killers on the rink).
 
 **Rollout tuning** (:func:`tune_policy`): the policy gains (kp, kv, hyst) by closed-loop rollouts
 on the training games' in-zone windows, one candidate per task on the Dask engine
@@ -68,7 +70,7 @@ POLICY_CANDIDATES: tuple[dict[str, float], ...] = (
 ROBUST_EPS = 0.5
 """Metres: matches closer than this weigh as much as one at this distance (the IRLS floor)."""
 LAM_GRID = (30.0, 100.0, 300.0, 1000.0)
-INPUTS: dict[str, float] = {"hold": 0.0, "extrap": 0.0, "soft": 10.0, "fade": 0.0,
+INPUTS: dict[str, float] = {"hold": 0.0, "extrap": 0.0, "soft": 0.0, "fade": 0.0,
                             "puck_tau": 0.0}
 """The attacker memory and soft mirror the fit gives its models (see
 :mod:`rink_sim.defences.attack_memory`)."""

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import functools
+import math
 import sys
 import time
 from pathlib import Path
@@ -31,6 +33,10 @@ def add_calibrate_parser(sub: Any) -> None:
                     help="candidate gain settings scored by rollouts (default 4; 1 = no tuning)")
     sp.add_argument("--scheduler", default=None, metavar="ADDR",
                     help="a Dask scheduler for the rollout candidates (default: in-process)")
+    sp.add_argument("--soft-mirror", type=float, default=0.0, metavar="M",
+                    help="blend the mirrored and unmirrored predictions with a logistic weight "
+                    "of the attackers' centroid's offset from the middle, scale M metres "
+                    "(default 0: the hard flip, as the shipped model)")
     sp.add_argument("-o", "--out", type=Path, required=True, metavar="MODEL.json")
     sp.set_defaults(func=cmd_calibrate)
 
@@ -58,6 +64,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     if args.budget < 1:
         raise ConfigError(f"--budget {args.budget}: allowed an integer >= 1")
+    if not (math.isfinite(args.soft_mirror) and args.soft_mirror >= 0):
+        raise ConfigError(f"--soft-mirror {args.soft_mirror}: allowed a finite value >= 0")
+    inputs = {"soft": float(args.soft_mirror)}
+    fit = functools.partial(fit_fold, inputs=inputs)
     # every output is checked before minutes of fitting, not when it is written
     outputs = [args.out] + ([args.out.with_suffix(s) for s in (".cv.png", ".cv.deviation.csv")]
                             if args.cv else [])
@@ -75,7 +85,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         print(f"[{time.perf_counter() - t0:6.0f} s] {msg}", file=sys.stderr, flush=True)
 
     if args.cv:
-        res = cross_validate(scenes, args.budget, engine, log=log)
+        res = cross_validate(scenes, args.budget, engine, fit=fit, log=log)
         print("held-out mean matched distance [m] (leave-one-game-out, in-zone windows)")
         print(res.table())
         print("\nby time since the window start [m]")
@@ -89,7 +99,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         for g in res.games:
             print(f"fold {g}: calibrated policy {res.models[g]['policy']}; "
                   f"fitted {res.fitted.get(g)}")
-    model = fit_fold(scenes, args.budget, engine)
+    model = fit(scenes, args.budget, engine)
     with atomic.atomic_open(args.out, what="--out") as fh:
         fh.write(model.dumps())
     print(f"model {args.out} ({len(scenes)} scenes, policy {model.policy}; "

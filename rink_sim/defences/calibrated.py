@@ -10,7 +10,13 @@ The model (``formation_model/2``, a small JSON; the default one ships in
   (the holder's position, else the tracked puck) relative to ``c`` and to the goal point, with a
   flag saying whether it is known. When no attacker is seen, the last features are kept.
 * **slots**: ``slot_r = z @ W[:, 2r:2r+2]`` with ``z = (phi − mu) / sd`` (``z[0] = 1``), in the
-  mirrored frame (y relative to the goal's y), then un-mirrored. More defenders than slots: the
+  mirrored frame (y relative to the goal's y), then un-mirrored. With the model's
+  ``inputs["soft"]`` > 0 (the **soft mirror**, :mod:`.attack_memory`): ``x_r = (w·z₊ + (1 − w)·z₋)
+  @ W[:, 2r]`` and ``y_r − yc = (w·z₊ − (1 − w)·z₋) @ W[:, 2r+1]``, with ``z₊``, ``z₋`` the features
+  in the frame as is and mirrored, and ``w`` the logistic weight of the centroid's offset: the
+  slots move continuously as the centroid crosses the middle (the fit solves the same rows). The
+  model's inputs may also keep absent attackers in memory and low-pass the puck (off in the
+  shipped model: both raised the held-out error). More defenders than slots: the
   extra ones stand half way between the slots' mean and the goal point.
 * **policy** (:class:`CalibratedDefence`): defenders are assigned to slots (optimal assignment;
   the previous assignment is kept unless the new one is shorter by more than ``hyst`` metres in

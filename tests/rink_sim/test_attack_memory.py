@@ -138,3 +138,25 @@ def test_old_models_load_with_the_hard_mirror_and_no_memory():
     with pytest.raises(ValueError, match="inputs: unknown key 'x'"):
         FormationModel(np.zeros((N_FEAT, 2)), np.zeros(N_FEAT), np.ones(N_FEAT),
                        inputs={"x": 1.0})
+
+
+def test_the_fit_stores_its_inputs_and_the_cli_rejects_a_negative_scale(tmp_path, capsys):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_calibrated import real_scene
+
+    from rink_sim.calibrate.fit import fit_model
+    from rink_sim.cli.main import main
+    from rink_sim.sim.scene import save_scene
+
+    scenes = [real_scene("a-p1-pp1"), real_scene("a-p1-pp2", shift=1.0)]
+    m = fit_model(scenes, inputs={"soft": 4.0})
+    assert m.inputs["soft"] == 4.0
+    assert FormationModel.from_dict(m.to_dict()).inputs == m.inputs
+    scene = save_scene(scenes[0], tmp_path / "s.json")
+    out = tmp_path / "m.json"
+    assert main(["calibrate", "--scenes", str(scene), "--soft-mirror", "-1", "-o", str(out)]) == 2
+    assert "--soft-mirror -1.0: allowed a finite value >= 0" in capsys.readouterr().err
+    assert not out.exists()
