@@ -39,7 +39,7 @@ class PuckFilter:
             self.p = None
             return None
         q = np.asarray(puck, float)
-        self.p = q.copy() if self.p is None else self.p + self.a * (q - self.p)
+        self.p = q.copy() if self.p is None or self.a >= 1.0 else self.p + self.a * (q - self.p)
         return self.p.copy()
 
 
