@@ -168,3 +168,42 @@ def test_constraint_generation_accepts_an_answer_on_the_polygon_within_its_toler
     seen = _fake_solver(f, [edge])
     np.testing.assert_array_equal(f._generated(un, rows, movers), edge)
     assert len(seen) == 1
+
+
+def test_a_command_at_a_board_rows_tolerance_is_kept_whichever_way_the_screen_rounds():
+    # a defender 0.3 m inside board edge 0 (clearance 0.45: b = 0.15) commanded along the edge's
+    # normal so that the row's slack b − n·u is tol to within a few ulps: the screen and the
+    # rows may round either way, and the answer is u_nom or a move of at most about tol
+    f = plain()
+    tol = f.safety.tol
+    n0, p0, p1 = f.normals[0], f.vertices[0], f.vertices[1]
+    x = (p0 + 0.3 * n0 + 0.5 * (p1 - p0))[None]
+    b = -((x[0] @ n0 - p0 @ n0) - 0.45)  # −α (n·(x − p) − clearance), 0.15 up to rounding
+    c = b - tol
+    for step in range(-6, 7):
+        un = ((c + step * np.spacing(c)) * n0)[None]
+        res = f.filter(x, NO_ATT, NO_ATT, None, un)
+        assert not res.failed
+        if res.rows is not None:  # built: the QP runs iff a row needs more slack than tol
+            assert res.solved == bool(np.any(res.rows.violation(un) > tol))
+        np.testing.assert_allclose(res.u, un, atol=2 * tol)
+        assert b - float(n0 @ res.u[0]) <= tol * (1 + 1e-6)
+
+
+def test_a_row_needing_exactly_tol_counts_as_held():
+    # "violated" means needing more slack than tol: with tol = 2⁻²⁰ and the right board's
+    # axis-aligned row −u_x ≥ b (b = −α (0.06 − 0.45) = 0.39) the command u_x = −(b − tol) needs
+    # exactly tol (Sterbenz: b − (b − tol) is exact), so no QP runs and u_nom is returned
+    tol = 2.0**-20
+    f = plain(tol=tol)
+    x = np.array([[60.94, 15.0]])
+    rows = f.rows(x, NO_ATT, NO_ATT, None, np.full(1, -1))
+    right = np.flatnonzero((rows.kind == 0) & np.all(rows.a1 == [-1.0, 0.0], axis=1))
+    assert len(right) == 1
+    b = float(rows.b[right[0]])
+    assert abs(b - 0.39) < 1e-12
+    un = np.array([[-(b - tol), 0.0]])
+    assert rows.violation(un)[right[0]] == tol
+    res = f.filter(x, NO_ATT, NO_ATT, None, un)
+    assert not res.solved and not res.failed
+    np.testing.assert_array_equal(res.u, un)
