@@ -77,13 +77,7 @@ class CoverageFrames:
         np.multiply(phi, self.area, out=mass2, dtype=np.float64)  # == phi.astype(float) * area
         mass = mass2.reshape(-1)
         best, owner = self._voronoi(defenders)
-        np.multiply(best, mass, out=self._scratch)
-        cost = float(self._scratch.sum())
-        mh = mass[self.house_idx]
-        house_mass = mh.sum()
-        prot = np.nan
-        if house_mass > 0:
-            prot = mh[best[self.house_idx] <= HOUSE_RADIUS**2].sum() / house_mass
+        cost, prot = self._cost_and_house(best, mass)
         n = len(defenders)
         cell_mass = np.bincount(owner, mass, n)
         np.multiply(mass, self.px, out=self._scratch)
@@ -91,6 +85,18 @@ class CoverageFrames:
         np.multiply(mass, self.py, out=self._scratch)
         my = np.bincount(owner, self._scratch, n)
         return cost, float(prot), cell_mass, mx, my
+
+    def _cost_and_house(self, best: np.ndarray, mass: np.ndarray) -> tuple[float, float]:
+        """J = sum(best * mass) and the house protection (the share of the house's mass within
+        HOUSE_RADIUS of its nearest defender; NaN when the house holds none)."""
+        np.multiply(best, mass, out=self._scratch)
+        cost = float(self._scratch.sum())
+        mh = mass[self.house_idx]
+        house_mass = mh.sum()
+        prot = np.nan
+        if house_mass > 0:
+            prot = mh[best[self.house_idx] <= HOUSE_RADIUS**2].sum() / house_mass
+        return cost, float(prot)
 
     def frame_quick(self, att: np.ndarray, vel: np.ndarray, holder: int | None,
                     defenders: np.ndarray, puck: np.ndarray | None = None
@@ -113,13 +119,7 @@ class CoverageFrames:
         mass = mass2.reshape(-1)
         d = np.asarray(defenders, float).reshape(-1, 2)
         best = self._nearest(d)
-        np.multiply(best, mass, out=self._scratch)
-        cost = float(self._scratch.sum())
-        mh = mass[self.house_idx]
-        house_mass = mh.sum()
-        prot = np.nan
-        if house_mass > 0:
-            prot = mh[best[self.house_idx] <= HOUSE_RADIUS**2].sum() / house_mass
+        cost, prot = self._cost_and_house(best, mass)
         n = len(d)
         if n > 1 and self._near_tie(d):
             return cost, float(prot), None, self._zeros[:n], self._zeros[:n]
