@@ -187,20 +187,16 @@ class SafetyFilter:
         self._seg_a = seg[:, 0]
         self._seg_e = seg[:, 1] - seg[:, 0]
         self._seg_inv = 1.0 / np.maximum(np.einsum("sj,sj->s", self._seg_e, self._seg_e), 1e-300)
+        r, prm = sp_.radius, params
+        self._builder = sr.RowBuilder(
+            self.vertices, self.normals, seg, r + sp_.margin_boards, self._seg_clear,
+            2 * r + sp_.margin_defenders, 2 * r + sp_.margin_attackers, sp_.alpha, prm.vmax,
+            prm.d, prm.alpha_gain)
 
     def rows(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder: int | None,
              target: np.ndarray) -> sr.Rows:
         """Every CBF row of this frame (:mod:`controllers.safety_rows`)."""
-        s, prm = self.safety, self.params
-        r, alpha, vmax = s.radius, s.alpha, prm.vmax
-        parts = [
-            sr.board_rows(x, self.vertices, self.normals, r + s.margin_boards, alpha, vmax),
-            sr.segment_rows(x, self.segments, r + s.post_radius + s.margin_boards, alpha, vmax),
-            sr.defender_rows(x, 2 * r + s.margin_defenders, alpha, vmax),
-            sr.attacker_rows(x, att, vel, 2 * r + s.margin_attackers, alpha, vmax),
-            sr.passcut_rows(x, att, vel, target, holder, prm.d, prm.alpha_gain),
-        ]
-        return sr.all_rows(parts)
+        return self._builder.rows(x, att, vel, target, holder)
 
     def already_safe(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray,
                      un: np.ndarray) -> bool:
@@ -328,7 +324,7 @@ class SafetyFilter:
         A, b, w, keys = self.dense(rows, movers)
         u0 = un[movers].ravel()
         rho = self.safety.slack_quadratic
-        E0, V0 = np.isin(keys, self._warm[0]), np.isin(keys, self._warm[1])
+        E0, V0 = ss.member(keys, self._warm[0]), ss.member(keys, self._warm[1])
         if self.safety.warm_start and (E0.any() or V0.any()):  # from nothing: piqp is cheaper
             got = ss.active_set(A, b, w, rho, u0, E0, V0)
             if got is not None:

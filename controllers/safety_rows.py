@@ -74,10 +74,12 @@ class Rows:
 
     def lhs(self, u: np.ndarray) -> np.ndarray:
         """``a1·u_{i1} + a2·u_{i2}`` for a stacked command ``u`` (n, 2)."""
-        out = np.einsum("kj,kj->k", self.a1, u[self.i1])
-        two = self.i2 >= 0
-        if np.any(two):
-            out[two] += np.einsum("kj,kj->k", self.a2[two], u[self.i2[two]])
+        a1, p = self.a1, u[self.i1]
+        out = a1[:, 0] * p[:, 0] + a1[:, 1] * p[:, 1]
+        two = np.flatnonzero(self.i2 >= 0)
+        if len(two):
+            a2, q = self.a2[two], u[self.i2[two]]
+            out[two] += a2[:, 0] * q[:, 0] + a2[:, 1] * q[:, 1]
         return out
 
     def violation(self, u: np.ndarray) -> np.ndarray:
@@ -208,3 +210,126 @@ def passcut_rows(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.nda
 def all_rows(parts: list[tuple[np.ndarray, ...]]) -> Rows:
     """The row families stacked into one :class:`Rows`."""
     return _pack(parts)
+
+
+class RowBuilder:
+    """All rows of a frame in one pass (the same rows, in the same order, as :func:`all_rows`
+    over :func:`board_rows`, :func:`segment_rows`, :func:`defender_rows`, :func:`attacker_rows`
+    and :func:`passcut_rows`), with what does not change between frames computed once: the
+    boards' normals and offsets, the segments' data and screen, the index arrays per team size.
+
+    Args:
+        vertices, normals: (K, 2) outline vertices and inward unit normals.
+        segments: (S, 2, 2) static segments.
+        board_gap, segment_gap, defender_gap, attacker_gap: the clearances [m].
+        alpha, vmax, d, gamma: the rows' gain, the speed limit, the pass cut's d and gain.
+    """
+
+    def __init__(self, vertices: np.ndarray, normals: np.ndarray, segments: np.ndarray,
+                 board_gap: float, segment_gap: float, defender_gap: float,
+                 attacker_gap: float, alpha: float, vmax: float, d: float,
+                 gamma: float) -> None:
+        self.normals = np.ascontiguousarray(normals, dtype=float)
+        self.nT = np.ascontiguousarray(self.normals.T)
+        self.offsets = np.einsum("kj,kj->k", vertices, normals)
+        self.segments = segments
+        self.gaps = (board_gap, segment_gap, defender_gap, attacker_gap)
+        self.alpha, self.vmax, self.d, self.gamma = alpha, vmax, d, gamma
+        if len(segments):
+            self.mid = segments.mean(axis=1)
+            self.half = 0.5 * np.hypot(*(segments[:, 1] - segments[:, 0]).T)
+            self.seg_p = segments[:, 0]
+            self.seg_ab = segments[:, 1] - segments[:, 0]
+            self.seg_n2 = np.einsum("sj,sj->s", self.seg_ab, self.seg_ab)
+            self.seg_reach = reach(vmax, alpha, segment_gap)
+        self._idx: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+
+    def _index(self, n: int, m: int) -> tuple[np.ndarray, ...]:
+        got = self._idx.get((n, m))
+        if got is None:
+            i, j = np.triu_indices(n, 1)
+            got = (i, j, np.repeat(np.arange(n), m), np.tile(np.arange(m), n))
+            self._idx[(n, m)] = got
+        return got
+
+    def rows(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray,
+             holder: int | None) -> Rows:
+        """Every row of the frame, as :class:`Rows`."""
+        alpha, vmax = self.alpha, self.vmax
+        gb, gs, gd, ga = self.gaps
+        n, m = len(x), len(att)
+        di, dj, ai, aj = self._index(n, m)
+        x0, x1 = x[:, 0], x[:, 1]
+        # boards
+        bb = -alpha * ((x @ self.nT - self.offsets) - gb)
+        bi, bk = np.nonzero(bb > -vmax)
+        i1s, a1s, bs, tags = [bi], [self.normals[bk]], [bb[bi, bk]], [bk]
+        counts = [len(bi), 0, 0, 0, 0]
+        # goal frames (those near enough to bind)
+        S = len(self.segments)
+        if S:
+            mid = self.mid
+            lower = np.hypot(x0[:, None] - mid[None, :, 0], x1[:, None] - mid[None, :, 1])
+            near = np.flatnonzero(((lower - self.half) < self.seg_reach).any(axis=1))
+            if len(near):
+                p, ab = self.seg_p, self.seg_ab
+                apx = x0[near, None] - p[None, :, 0]
+                apy = x1[near, None] - p[None, :, 1]
+                t = np.clip((apx * ab[:, 0] + apy * ab[:, 1]) / self.seg_n2, 0.0, 1.0)
+                diff = np.stack([apx - t * ab[:, 0], apy - t * ab[:, 1]], axis=-1).reshape(-1, 2)
+                e, dist = _unit(diff)
+                b = -alpha * (dist * dist - gs * gs) / (2.0 * np.maximum(dist, 1e-12))
+                keep = np.flatnonzero(b > -vmax)
+                i1s.append(near[keep // S])
+                a1s.append(e[keep])
+                bs.append(b[keep])
+                tags.append(keep % S)
+                counts[1] = len(keep)
+        # defender pairs
+        root2 = math.sqrt(2.0)
+        e, dist = _unit(x[di] - x[dj])
+        b = -alpha * (dist * dist - gd * gd) / (2.0 * root2 * np.maximum(dist, 1e-12))
+        keep = np.flatnonzero(b > -root2 * vmax)
+        pa = e[keep] / root2
+        i1s.append(di[keep])
+        a1s.append(pa)
+        bs.append(b[keep])
+        tags.append(np.full(len(keep), -1, dtype=np.intp))
+        counts[2] = len(keep)
+        pair_j = dj[keep]
+        # attackers
+        if m:
+            e, dist = _unit(x[ai] - att[aj])
+            va = vel[aj]
+            b = -alpha * (dist * dist - ga * ga) / (2.0 * np.maximum(dist, 1e-12)) \
+                + (e[:, 0] * va[:, 0] + e[:, 1] * va[:, 1])
+            keep = np.flatnonzero(b > -vmax)
+            i1s.append(ai[keep])
+            a1s.append(e[keep])
+            bs.append(b[keep])
+            tags.append(aj[keep])
+            counts[3] = len(keep)
+        # pass cut
+        if holder is not None and (target >= 0).any():
+            pi, _, pc, _, pb, _, pt = passcut_rows(x, att, vel, target, holder, self.d,
+                                                   self.gamma)
+            i1s.append(pi)
+            a1s.append(pc)
+            bs.append(pb)
+            tags.append(pt)
+            counts[4] = len(pi)
+        i1 = np.concatenate(i1s).astype(np.intp, copy=False)
+        k = len(i1)
+        a1 = np.concatenate(a1s)
+        a2 = np.zeros((k, 2))
+        i2 = np.full(k, -1, dtype=np.intp)
+        lo = counts[0] + counts[1]
+        hi = lo + counts[2]
+        a2[lo:hi] = -pa
+        i2[lo:hi] = pair_j
+        kind = np.repeat(_KINDS, counts)
+        return Rows(i1, i2, a1, a2, np.concatenate(bs), kind,
+                    np.concatenate(tags).astype(np.intp, copy=False))
+
+
+_KINDS = np.arange(len(Kind), dtype=np.intp)

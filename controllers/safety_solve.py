@@ -21,6 +21,7 @@ solver qpsolvers knows) keeps the qpsolvers path.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -58,18 +59,33 @@ def independent(A: np.ndarray, order: np.ndarray, tol: float = 1e-8) -> np.ndarr
     """The rows ``order`` of A, in that priority order, each kept when its distance to the span
     of the rows kept before it exceeds ``tol`` times its norm (Gram–Schmidt; at most p rows)."""
     p = A.shape[1]
-    basis = np.zeros((0, p))
+    basis = np.empty((p, p))
     kept: list[int] = []
+    nb = 0
     for j in order.tolist():
         a = A[j]
-        res = a - basis.T @ (basis @ a)
-        nr = float(np.sqrt(res @ res))
-        if nr > tol * max(1.0, float(np.sqrt(a @ a))):
-            basis = np.vstack([basis, res / nr])
+        if nb:
+            bk = basis[:nb]
+            res = a - bk.T @ (bk @ a)
+        else:
+            res = a
+        nr = math.sqrt(float(res @ res))
+        if nr > tol * max(1.0, math.sqrt(float(a @ a))):
+            basis[nb] = res / nr
+            nb += 1
             kept.append(j)
-            if len(kept) == p:
+            if nb == p:
                 break
     return np.array(kept, dtype=np.intp)
+
+
+def member(keys: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """``np.isin(keys, ref)`` for int keys, by a sorted search (ref is small)."""
+    if len(ref) == 0 or len(keys) == 0:
+        return np.zeros(len(keys), dtype=bool)
+    s = np.sort(ref)
+    pos = np.minimum(np.searchsorted(s, keys), len(s) - 1)
+    return s[pos] == keys
 
 
 def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
@@ -228,9 +244,13 @@ def dense_qp(rows: sr.Rows, movers: np.ndarray, weights: np.ndarray, vmax: float
     keep = l1 >= 0
     k = int(np.count_nonzero(keep))
     ne = len(_NORMALS)
-    pick = np.arange(ne * m) if edges is None or m == 0 else np.concatenate(
-        [ne * i + np.asarray(e, dtype=np.intp) for i, e in enumerate(edges)])
-    poly = _polygon(m)[pick]
+    if edges is None or m == 0:
+        pick = np.arange(ne * m)
+        poly = _polygon(m)
+    else:
+        pick = np.concatenate([ne * i + np.asarray(e, dtype=np.intp)
+                               for i, e in enumerate(edges)])
+        poly = _polygon(m)[pick]
     A = np.zeros((k + len(poly), 2 * m))
     r = np.arange(k)
     c1 = 2 * l1[keep]
