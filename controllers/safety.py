@@ -180,6 +180,7 @@ class SafetyFilter:
         self.segments = seg
         self.stats = SafetyStats()
         self._weights = self.safety.weights()
+        self._after_qp = False
         self._warm: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         self._offsets = np.einsum("kj,kj->k", self.vertices, self.normals)
         sp_ = self.safety
@@ -259,7 +260,10 @@ class SafetyFilter:
         vmax = self.params.vmax
         fast = np.hypot(un[:, 0], un[:, 1]) > vmax * (1.0 + 1e-12)
         none = np.zeros(0, dtype=np.intp)
-        if not force_qp and not np.any(fast) and self.already_safe(x, att, vel, un):
+        # after a QP frame the next one most often needs the QP too: build the rows directly
+        # (the screen is only a shortcut to the same answer)
+        if not force_qp and not self._after_qp and not np.any(fast) and self.already_safe(
+                x, att, vel, un):
             pi, _, pa, _, pb, _, _ = sr.passcut_rows(x, att, vel, tgt, holder, self.params.d,
                                                   self.params.alpha_gain)
             if not (pb - (pa[:, 0] * un[pi, 0] + pa[:, 1] * un[pi, 1]) > self.safety.tol).any():
@@ -267,8 +271,10 @@ class SafetyFilter:
         rows = self.rows(x, att, vel, holder, tgt)
         slack = rows.violation(un)
         if not force_qp and not np.any(fast) and not np.any(slack > self.safety.tol):
+            self._after_qp = False
             return SafetyResult(un, False, False, rows, slack, none)
         self.stats.solves += 1
+        self._after_qp = True
         movers = np.arange(n) if force_qp else self._qp_set(un, rows, slack)
         um = self._solve(un, rows, movers)
         u = un.copy()
@@ -282,10 +288,15 @@ class SafetyFilter:
         u[over] *= (vmax / speed[over])[:, None]  # solver tolerance only
         slack = rows.violation(u)
         st = self.stats
-        for kind in np.unique(rows.kind).tolist():
-            sk = slack[rows.kind == kind]
-            st.slack_max[kind] = max(st.slack_max[kind], float(sk.max()))
-            st.slack_rows[kind] += int(np.count_nonzero(sk > self.safety.tol))
+        nk = len(st.slack_max)
+        present = np.bincount(rows.kind, minlength=nk).tolist()
+        mx = np.full(nk, -np.inf)
+        np.maximum.at(mx, rows.kind, slack)
+        over_tol = np.bincount(rows.kind[slack > self.safety.tol], minlength=nk).tolist()
+        for kind, (cnt, top, bad) in enumerate(zip(present, mx.tolist(), over_tol, strict=True)):
+            if cnt:
+                st.slack_max[kind] = max(st.slack_max[kind], top)
+                st.slack_rows[kind] += bad
         return SafetyResult(u, True, False, rows, slack, movers)
 
     def _qp_set(self, un: np.ndarray, rows: sr.Rows, slack: np.ndarray) -> np.ndarray:

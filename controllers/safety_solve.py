@@ -117,11 +117,13 @@ def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.n
         try:
             if len(E):
                 AE = A[E]
-                L = np.linalg.cholesky(H)
-                Y = np.linalg.solve(L, np.column_stack([AE.T, g]))  # L⁻¹ [Aᴱᵀ g]
-                LA, Lg = Y[:, :-1], Y[:, -1]
-                mu = np.linalg.solve(LA.T @ LA, b[E] - LA.T @ Lg)
-                u = np.linalg.solve(L.T, Lg + LA @ mu)
+                if V.any():
+                    Y = np.linalg.solve(H, np.column_stack([AE.T, g]))  # H⁻¹ [Aᴱᵀ g]
+                    HA, Hg = Y[:, :-1], Y[:, -1]
+                else:  # H = I
+                    HA, Hg = AE.T, g
+                mu = np.linalg.solve(AE @ HA, b[E] - AE @ Hg)
+                u = Hg + HA @ mu
             else:
                 mu = np.zeros(0)
                 u = np.linalg.solve(H, g)
@@ -238,31 +240,61 @@ def dense_qp(rows: sr.Rows, movers: np.ndarray, weights: np.ndarray, vmax: float
     m = len(movers)
     n = 1 + max(int(rows.i1.max(initial=-1)), int(rows.i2.max(initial=-1)),
                 int(movers.max(initial=-1)))
-    local = np.full(n, -1, dtype=np.intp)
-    local[movers] = np.arange(m)
-    l1 = local[rows.i1]
-    keep = l1 >= 0
-    k = int(np.count_nonzero(keep))
     ne = len(_NORMALS)
+    local: np.ndarray | None = None
+    sel: np.ndarray | slice = slice(None)
+    if m == n and np.array_equal(movers, np.arange(n)):  # all move (the common case): as is
+        l1, i2, a1, a2 = rows.i1, rows.i2, rows.a1, rows.a2
+    else:
+        local = np.full(n, -1, dtype=np.intp)
+        local[movers] = np.arange(m)
+        l1 = local[rows.i1]
+        sel = np.flatnonzero(l1 >= 0)
+        l1, i2, a1, a2 = l1[sel], rows.i2[sel], rows.a1[sel], rows.a2[sel]
+    k = len(l1)
     if edges is None or m == 0:
-        pick = np.arange(ne * m)
-        poly = _polygon(m)
+        pb, pw, pk, poly = _polygon_rows(m, movers, vmax)
     else:
         pick = np.concatenate([ne * i + np.asarray(e, dtype=np.intp)
                                for i, e in enumerate(edges)])
         poly = _polygon(m)[pick]
+        pb = np.full(len(poly), -vmax * _APOTHEM)
+        pw = np.full(len(poly), np.inf)
+        pk = -1 - (ne * movers[pick // ne] + pick % ne)
     A = np.zeros((k + len(poly), 2 * m))
-    r = np.arange(k)
-    c1 = 2 * l1[keep]
-    A[r, c1] = rows.a1[keep, 0]
-    A[r, c1 + 1] = rows.a1[keep, 1]
-    i2 = rows.i2[keep]
+    flat = A.reshape(-1)
+    base = np.arange(k) * (2 * m) + 2 * l1
+    flat[base] = a1[:, 0]
+    flat[base + 1] = a1[:, 1]
     two = np.flatnonzero(i2 >= 0)
-    c2 = 2 * local[i2[two]]
-    A[two, c2] = rows.a2[keep][two, 0]
-    A[two, c2 + 1] = rows.a2[keep][two, 1]
+    if len(two):
+        c2 = 2 * (i2[two] if local is None else local[i2[two]])
+        base2 = two * (2 * m) + c2
+        flat[base2] = a2[two, 0]
+        flat[base2 + 1] = a2[two, 1]
     A[k:] = poly
-    b = np.concatenate([rows.b[keep], np.full(len(poly), -vmax * _APOTHEM)])
-    w = np.concatenate([weights[rows.kind[keep]], np.full(len(poly), np.inf)])
-    keys = np.concatenate([rows.keys()[keep], -1 - (ne * movers[pick // ne] + pick % ne)])
+    b = np.concatenate([rows.b[sel], pb])
+    w = np.concatenate([weights[rows.kind[sel]], pw])
+    keys = np.concatenate([rows.keys()[sel], pk])
     return A, b, w, keys
+
+
+_POLY_ROWS: dict[tuple[bytes, float], tuple[np.ndarray, ...]] = {}
+
+
+def _polygon_rows(m: int, movers: np.ndarray, vmax: float) -> tuple[np.ndarray, ...]:
+    """All 32 polygon edges of the movers: ``b``, ``w``, keys and ``−N`` block rows, cached."""
+    key = (np.asarray(movers, dtype=np.int64).tobytes(), vmax)
+    got = _POLY_ROWS.get(key)
+    if got is None:
+        ne = len(_NORMALS)
+        pick = np.arange(ne * m)
+        got = (np.full(ne * m, -vmax * _APOTHEM), np.full(ne * m, np.inf),
+               -1 - (ne * np.asarray(movers, dtype=np.intp)[pick // ne] + pick % ne),
+               _polygon(m))
+        for arr in got:
+            arr.setflags(write=False)
+        if len(_POLY_ROWS) > 4096:
+            _POLY_ROWS.clear()
+        _POLY_ROWS[key] = got
+    return got
