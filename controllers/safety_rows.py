@@ -216,7 +216,10 @@ class RowBuilder:
     """All rows of a frame in one pass (the same rows, in the same order, as :func:`all_rows`
     over :func:`board_rows`, :func:`segment_rows`, :func:`defender_rows`, :func:`attacker_rows`
     and :func:`passcut_rows`), with what does not change between frames computed once: the
-    boards' normals and offsets, the segments' data and screen, the index arrays per team size.
+    boards' normals and offsets, the segments' data, the index arrays per team size. The goal
+    frames, defender pairs and attackers are one block of squared-distance rows (one numpy pass;
+    each row dropped by the same exact test as its family's, so the midpoint screen of
+    :func:`segment_rows` is not needed).
 
     Args:
         vertices, normals: (K, 2) outline vertices and inward unit normals.
@@ -236,19 +239,35 @@ class RowBuilder:
         self.gaps = (board_gap, segment_gap, defender_gap, attacker_gap)
         self.alpha, self.vmax, self.d, self.gamma = alpha, vmax, d, gamma
         if len(segments):
-            self.mid = segments.mean(axis=1)
-            self.half = 0.5 * np.hypot(*(segments[:, 1] - segments[:, 0]).T)
             self.seg_p = segments[:, 0]
             self.seg_ab = segments[:, 1] - segments[:, 0]
             self.seg_n2 = np.einsum("sj,sj->s", self.seg_ab, self.seg_ab)
-            self.seg_reach = reach(vmax, alpha, segment_gap)
         self._idx: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
 
     def _index(self, n: int, m: int) -> tuple[np.ndarray, ...]:
+        """The point rows' layout for n defenders and m attackers (segments, then defender
+        pairs, then attackers; each block in the order of its family function): defender,
+        second defender, tag, kind, gap², denominator scale, coefficient divisor, threshold
+        factor, the pair block's (i, j), the attacker block's attacker index."""
         got = self._idx.get((n, m))
         if got is None:
-            i, j = np.triu_indices(n, 1)
-            got = (i, j, np.repeat(np.arange(n), m), np.tile(np.arange(m), n))
+            S = len(self.segments)
+            _, gs, gd, ga = self.gaps
+            root2 = math.sqrt(2.0)
+            di, dj = np.triu_indices(n, 1)
+            ai, aj = np.repeat(np.arange(n), m), np.tile(np.arange(m), n)
+            blocks = [(np.repeat(np.arange(n), S), np.full(n * S, -1), np.tile(np.arange(S), n),
+                       Kind.SEGMENTS, gs, 2.0, 1.0, 1.0),
+                      (di, dj, np.full(len(di), -1), Kind.DEFENDERS, gd, 2.0 * root2, root2,
+                       root2),
+                      (ai, np.full(n * m, -1), aj, Kind.ATTACKERS, ga, 2.0, 1.0, 1.0)]
+            cols: list[np.ndarray] = []
+            for c in range(3):
+                cols.append(np.concatenate([blk[c] for blk in blocks]).astype(np.intp))
+            for c, dt in ((3, np.intp), (4, float), (5, float), (6, float), (7, float)):
+                vals = [blk[c] ** 2 if c == 4 else blk[c] for blk in blocks]
+                cols.append(np.repeat(np.array(vals, dtype=dt), [len(blk[0]) for blk in blocks]))
+            got = (*cols, -self.vmax * cols[7], di, dj, aj)
             self._idx[(n, m)] = got
         return got
 
@@ -256,80 +275,55 @@ class RowBuilder:
              holder: int | None) -> Rows:
         """Every row of the frame, as :class:`Rows`."""
         alpha, vmax = self.alpha, self.vmax
-        gb, gs, gd, ga = self.gaps
-        n, m = len(x), len(att)
-        di, dj, ai, aj = self._index(n, m)
-        x0, x1 = x[:, 0], x[:, 1]
-        # boards
-        bb = -alpha * ((x @ self.nT - self.offsets) - gb)
+        n, m, S = len(x), len(att), len(self.segments)
+        I1, I2, TAG, KIND, G2, SCALE, DIV, _, THR, di, dj, aj = self._index(n, m)
+        # boards: half-planes
+        bb = -alpha * ((x @ self.nT - self.offsets) - self.gaps[0])
         bi, bk = np.nonzero(bb > -vmax)
-        i1s, a1s, bs, tags = [bi], [self.normals[bk]], [bb[bi, bk]], [bk]
-        counts = [len(bi), 0, 0, 0, 0]
-        # goal frames (those near enough to bind)
-        S = len(self.segments)
+        # every squared-distance row at once: goal frames, defender pairs, attackers
+        diff = np.empty((len(I1), 2))
+        nS = n * S
         if S:
-            mid = self.mid
-            lower = np.hypot(x0[:, None] - mid[None, :, 0], x1[:, None] - mid[None, :, 1])
-            near = np.flatnonzero(((lower - self.half) < self.seg_reach).any(axis=1))
-            if len(near):
-                p, ab = self.seg_p, self.seg_ab
-                apx = x0[near, None] - p[None, :, 0]
-                apy = x1[near, None] - p[None, :, 1]
-                t = np.clip((apx * ab[:, 0] + apy * ab[:, 1]) / self.seg_n2, 0.0, 1.0)
-                diff = np.stack([apx - t * ab[:, 0], apy - t * ab[:, 1]], axis=-1).reshape(-1, 2)
-                e, dist = _unit(diff)
-                b = -alpha * (dist * dist - gs * gs) / (2.0 * np.maximum(dist, 1e-12))
-                keep = np.flatnonzero(b > -vmax)
-                i1s.append(near[keep // S])
-                a1s.append(e[keep])
-                bs.append(b[keep])
-                tags.append(keep % S)
-                counts[1] = len(keep)
-        # defender pairs
-        root2 = math.sqrt(2.0)
-        e, dist = _unit(x[di] - x[dj])
-        b = -alpha * (dist * dist - gd * gd) / (2.0 * root2 * np.maximum(dist, 1e-12))
-        keep = np.flatnonzero(b > -root2 * vmax)
-        pa = e[keep] / root2
-        i1s.append(di[keep])
-        a1s.append(pa)
-        bs.append(b[keep])
-        tags.append(np.full(len(keep), -1, dtype=np.intp))
-        counts[2] = len(keep)
-        pair_j = dj[keep]
-        # attackers
+            p, ab = self.seg_p, self.seg_ab
+            apx = x[:, 0, None] - p[None, :, 0]
+            apy = x[:, 1, None] - p[None, :, 1]
+            t = np.clip((apx * ab[:, 0] + apy * ab[:, 1]) / self.seg_n2, 0.0, 1.0)
+            diff[:nS, 0] = (apx - t * ab[:, 0]).reshape(-1)
+            diff[:nS, 1] = (apy - t * ab[:, 1]).reshape(-1)
+        np.subtract(x[di], x[dj], out=diff[nS:nS + len(di)])
+        np.subtract(x[I1[nS + len(di):]], att[aj], out=diff[nS + len(di):])
+        dist = np.hypot(diff[:, 0], diff[:, 1])
+        zero = dist == 0.0
+        if zero.any():
+            e = diff / np.where(zero, 1.0, dist)[:, None]
+            e[zero] = (1.0, 0.0)
+        else:
+            e = diff / dist[:, None]
+        b = -alpha * (dist * dist - G2) / (SCALE * np.maximum(dist, 1e-12))
         if m:
-            e, dist = _unit(x[ai] - att[aj])
-            va = vel[aj]
-            b = -alpha * (dist * dist - ga * ga) / (2.0 * np.maximum(dist, 1e-12)) \
-                + (e[:, 0] * va[:, 0] + e[:, 1] * va[:, 1])
-            keep = np.flatnonzero(b > -vmax)
-            i1s.append(ai[keep])
-            a1s.append(e[keep])
-            bs.append(b[keep])
-            tags.append(aj[keep])
-            counts[3] = len(keep)
+            va, ea = vel[aj], e[nS + len(di):]
+            b[nS + len(di):] += ea[:, 0] * va[:, 0] + ea[:, 1] * va[:, 1]
+        keep = np.flatnonzero(b > THR)
+        a = e[keep] / DIV[keep, None]
+        i2 = I2[keep]
+        a2 = np.where((i2 >= 0)[:, None], -a, 0.0)
+        parts_i1, parts_i2 = [bi, I1[keep]], [np.full(len(bi), -1, dtype=np.intp), i2]
+        parts_a1, parts_a2 = [self.normals[bk], a], [np.zeros((len(bi), 2)), a2]
+        parts_b, parts_tag = [bb[bi, bk], b[keep]], [bk, TAG[keep]]
+        parts_kind = [np.zeros(len(bi), dtype=np.intp), KIND[keep]]
         # pass cut
         if holder is not None and (target >= 0).any():
             pi, _, pc, _, pb, _, pt = passcut_rows(x, att, vel, target, holder, self.d,
                                                    self.gamma)
-            i1s.append(pi)
-            a1s.append(pc)
-            bs.append(pb)
-            tags.append(pt)
-            counts[4] = len(pi)
-        i1 = np.concatenate(i1s).astype(np.intp, copy=False)
-        k = len(i1)
-        a1 = np.concatenate(a1s)
-        a2 = np.zeros((k, 2))
-        i2 = np.full(k, -1, dtype=np.intp)
-        lo = counts[0] + counts[1]
-        hi = lo + counts[2]
-        a2[lo:hi] = -pa
-        i2[lo:hi] = pair_j
-        kind = np.repeat(_KINDS, counts)
-        return Rows(i1, i2, a1, a2, np.concatenate(bs), kind,
-                    np.concatenate(tags).astype(np.intp, copy=False))
-
-
-_KINDS = np.arange(len(Kind), dtype=np.intp)
+            parts_i1.append(pi)
+            parts_i2.append(np.full(len(pi), -1, dtype=np.intp))
+            parts_a1.append(pc)
+            parts_a2.append(np.zeros((len(pi), 2)))
+            parts_b.append(pb)
+            parts_tag.append(pt)
+            parts_kind.append(np.full(len(pi), int(Kind.PASSCUT), dtype=np.intp))
+        return Rows(np.concatenate(parts_i1).astype(np.intp, copy=False),
+                    np.concatenate(parts_i2), np.concatenate(parts_a1),
+                    np.concatenate(parts_a2), np.concatenate(parts_b),
+                    np.concatenate(parts_kind),
+                    np.concatenate(parts_tag).astype(np.intp, copy=False))

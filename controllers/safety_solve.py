@@ -118,12 +118,14 @@ def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.n
             if len(E):
                 AE = A[E]
                 if V.any():
-                    Y = np.linalg.solve(H, np.column_stack([AE.T, g]))  # H⁻¹ [Aᴱᵀ g]
-                    HA, Hg = Y[:, :-1], Y[:, -1]
-                else:  # H = I
-                    HA, Hg = AE.T, g
-                mu = np.linalg.solve(AE @ HA, b[E] - AE @ Hg)
-                u = Hg + HA @ mu
+                    L = np.linalg.cholesky(H)
+                    Y = np.linalg.solve(L, np.column_stack([AE.T, g]))  # L⁻¹ [Aᴱᵀ g]
+                    LA, Lg = Y[:, :-1], Y[:, -1]
+                    mu = np.linalg.solve(LA.T @ LA, b[E] - LA.T @ Lg)
+                    u = np.linalg.solve(L.T, Lg + LA @ mu)
+                else:  # H = I = L: the same steps without the factorisation
+                    mu = np.linalg.solve(AE @ AE.T, b[E] - AE @ g)
+                    u = g + AE.T @ mu
             else:
                 mu = np.zeros(0)
                 u = np.linalg.solve(H, g)
