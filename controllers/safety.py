@@ -305,6 +305,13 @@ class SafetyFilter:
         component's part of the QP is solved by its nominal command at cost 0 (the QP is
         separable across components), so leaving it out is exact."""
         n = len(un)
+        two = rows.i2 >= 0
+        bad = slack > self.safety.tol
+        seeds = set(rows.i1[bad].tolist()) | set(rows.i2[bad & two].tolist())
+        seeds |= set(np.flatnonzero(np.hypot(un[:, 0], un[:, 1])
+                                    > self.params.vmax * (1.0 + 1e-12)).tolist())
+        if len(seeds) == n:  # every defender holds a violated row: all of them move
+            return np.arange(n, dtype=np.intp)
         parent = list(range(n))
 
         def root(i: int) -> int:
@@ -313,15 +320,10 @@ class SafetyFilter:
                 i = parent[i]
             return i
 
-        two = rows.i2 >= 0
         for i, j in zip(rows.i1[two].tolist(), rows.i2[two].tolist(), strict=True):
             ri, rj = root(i), root(j)
             if ri != rj:
                 parent[max(ri, rj)] = min(ri, rj)
-        bad = slack > self.safety.tol
-        seeds = set(rows.i1[bad].tolist()) | set(rows.i2[bad & two].tolist())
-        seeds |= set(np.flatnonzero(np.hypot(un[:, 0], un[:, 1])
-                                    > self.params.vmax * (1.0 + 1e-12)).tolist())
         roots = {root(i) for i in seeds}
         return np.array([i for i in range(n) if root(i) in roots], dtype=np.intp)
 

@@ -59,6 +59,14 @@ def independent(A: np.ndarray, order: np.ndarray, tol: float = 1e-8) -> np.ndarr
     """The rows ``order`` of A, in that priority order, each kept when its distance to the span
     of the rows kept before it exceeds ``tol`` times its norm (Gram–Schmidt; at most p rows)."""
     p = A.shape[1]
+    if 0 < len(order) <= p:  # shortcut: the Gram matrix's Cholesky diagonal is the residuals'
+        R = A[order]          # norms; far above the threshold, every row is kept either way
+        try:
+            d = np.diag(np.linalg.cholesky(R @ R.T))
+            if bool(np.all(d > 1e-4 * np.maximum(1.0, np.sqrt(np.einsum("kj,kj->k", R, R))))):
+                return np.asarray(order, dtype=np.intp)
+        except np.linalg.LinAlgError:
+            pass
     basis = np.empty((p, p))
     kept: list[int] = []
     nb = 0
