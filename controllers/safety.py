@@ -196,7 +196,7 @@ class SafetyFilter:
 
     def rows(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder: int | None,
              target: np.ndarray) -> sr.Rows:
-        """Every CBF row of this frame (:mod:`controllers.safety_rows`)."""
+        """Every CBF row of this frame (:class:`controllers.safety_rows.RowBuilder`)."""
         return self._builder.rows(x, att, vel, target, holder)
 
     def already_safe(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray,
@@ -260,8 +260,7 @@ class SafetyFilter:
         vmax = self.params.vmax
         fast = np.hypot(un[:, 0], un[:, 1]) > vmax * (1.0 + 1e-12)
         none = np.zeros(0, dtype=np.intp)
-        # after a QP frame the next one most often needs the QP too: build the rows directly
-        # (the screen is only a shortcut to the same answer)
+        # the screen is a shortcut to the same answer; after a QP frame, the rows are needed
         if not force_qp and not self._after_qp and not np.any(fast) and self.already_safe(
                 x, att, vel, un):
             pi, _, pa, _, pb, _, _ = sr.passcut_rows(x, att, vel, tgt, holder, self.params.d,
@@ -288,13 +287,8 @@ class SafetyFilter:
         u[over] *= (vmax / speed[over])[:, None]  # solver tolerance only
         slack = rows.violation(u)
         st = self.stats
-        nk = len(st.slack_max)
-        present = np.bincount(rows.kind, minlength=nk).tolist()
-        mx = np.full(nk, -np.inf)
-        np.maximum.at(mx, rows.kind, slack)
-        over_tol = np.bincount(rows.kind[slack > self.safety.tol], minlength=nk).tolist()
-        for kind, (cnt, top, bad) in enumerate(zip(present, mx.tolist(), over_tol, strict=True)):
-            if cnt:
+        for kind, (cnt, top, bad) in enumerate(sr.per_kind(rows.kind, slack, self.safety.tol)):
+            if cnt:  # the kinds with rows this frame
                 st.slack_max[kind] = max(st.slack_max[kind], top)
                 st.slack_rows[kind] += bad
         return SafetyResult(u, True, False, rows, slack, movers)

@@ -207,6 +207,18 @@ def passcut_rows(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.nda
             np.array([int(target[i]) for i in ii], dtype=np.intp))
 
 
+def per_kind(kind: np.ndarray, slack: np.ndarray, tol: float
+             ) -> list[tuple[int, float, int]]:
+    """Per :class:`Kind`: how many rows, their largest slack (−inf for none) and how many need
+    more slack than ``tol``."""
+    nk = len(Kind)
+    count = np.bincount(kind, minlength=nk).tolist()
+    top = np.full(nk, -np.inf)
+    np.maximum.at(top, kind, slack)
+    bad = np.bincount(kind[slack > tol], minlength=nk).tolist()
+    return list(zip(count, top.tolist(), bad, strict=True))
+
+
 def all_rows(parts: list[tuple[np.ndarray, ...]]) -> Rows:
     """The row families stacked into one :class:`Rows`."""
     return _pack(parts)

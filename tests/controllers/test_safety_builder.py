@@ -109,3 +109,11 @@ def test_member_is_isin():
     keys = rng.integers(-50, 50, 40)
     for ref in (np.zeros(0, np.int64), rng.integers(-50, 50, 7), np.array([49])):
         assert np.array_equal(ss.member(keys, ref), np.isin(keys, ref))
+
+
+def test_per_kind_by_hand():
+    kind = np.array([0, 0, 2, 4, 2])
+    slack = np.array([0.0, 3.0, 1e-9, 0.5, 2.0])
+    got = sr.per_kind(kind, slack, 1e-6)
+    assert got[0] == (2, 3.0, 1) and got[2] == (2, 2.0, 1) and got[4] == (1, 0.5, 1)
+    assert got[1][0] == 0 and got[1][1] == -np.inf and got[3] == (0, -np.inf, 0)
