@@ -180,6 +180,7 @@ class SafetyFilter:
         self.segments = seg
         self.stats = SafetyStats()
         self._weights = self.safety.weights()
+        self._after_qp = False
         self._warm: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         self._offsets = np.einsum("kj,kj->k", self.vertices, self.normals)
         sp_ = self.safety
@@ -187,20 +188,16 @@ class SafetyFilter:
         self._seg_a = seg[:, 0]
         self._seg_e = seg[:, 1] - seg[:, 0]
         self._seg_inv = 1.0 / np.maximum(np.einsum("sj,sj->s", self._seg_e, self._seg_e), 1e-300)
+        r, prm = sp_.radius, params
+        self._builder = sr.RowBuilder(
+            self.vertices, self.normals, seg, r + sp_.margin_boards, self._seg_clear,
+            2 * r + sp_.margin_defenders, 2 * r + sp_.margin_attackers, sp_.alpha, prm.vmax,
+            prm.d, prm.alpha_gain)
 
     def rows(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder: int | None,
              target: np.ndarray) -> sr.Rows:
-        """Every CBF row of this frame (:mod:`controllers.safety_rows`)."""
-        s, prm = self.safety, self.params
-        r, alpha, vmax = s.radius, s.alpha, prm.vmax
-        parts = [
-            sr.board_rows(x, self.vertices, self.normals, r + s.margin_boards, alpha, vmax),
-            sr.segment_rows(x, self.segments, r + s.post_radius + s.margin_boards, alpha, vmax),
-            sr.defender_rows(x, 2 * r + s.margin_defenders, alpha, vmax),
-            sr.attacker_rows(x, att, vel, 2 * r + s.margin_attackers, alpha, vmax),
-            sr.passcut_rows(x, att, vel, target, holder, prm.d, prm.alpha_gain),
-        ]
-        return sr.all_rows(parts)
+        """Every CBF row of this frame (:class:`controllers.safety_rows.RowBuilder`)."""
+        return self._builder.rows(x, att, vel, target, holder)
 
     def already_safe(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray,
                      un: np.ndarray) -> bool:
@@ -263,7 +260,9 @@ class SafetyFilter:
         vmax = self.params.vmax
         fast = np.hypot(un[:, 0], un[:, 1]) > vmax * (1.0 + 1e-12)
         none = np.zeros(0, dtype=np.intp)
-        if not force_qp and not np.any(fast) and self.already_safe(x, att, vel, un):
+        # the screen is a shortcut to the same answer; after a QP frame, the rows are needed
+        if not force_qp and not self._after_qp and not np.any(fast) and self.already_safe(
+                x, att, vel, un):
             pi, _, pa, _, pb, _, _ = sr.passcut_rows(x, att, vel, tgt, holder, self.params.d,
                                                   self.params.alpha_gain)
             if not (pb - (pa[:, 0] * un[pi, 0] + pa[:, 1] * un[pi, 1]) > self.safety.tol).any():
@@ -271,8 +270,10 @@ class SafetyFilter:
         rows = self.rows(x, att, vel, holder, tgt)
         slack = rows.violation(un)
         if not force_qp and not np.any(fast) and not np.any(slack > self.safety.tol):
+            self._after_qp = False
             return SafetyResult(un, False, False, rows, slack, none)
         self.stats.solves += 1
+        self._after_qp = True
         movers = np.arange(n) if force_qp else self._qp_set(un, rows, slack)
         um = self._solve(un, rows, movers)
         u = un.copy()
@@ -286,10 +287,10 @@ class SafetyFilter:
         u[over] *= (vmax / speed[over])[:, None]  # solver tolerance only
         slack = rows.violation(u)
         st = self.stats
-        for kind in np.unique(rows.kind).tolist():
-            sk = slack[rows.kind == kind]
-            st.slack_max[kind] = max(st.slack_max[kind], float(sk.max()))
-            st.slack_rows[kind] += int(np.count_nonzero(sk > self.safety.tol))
+        for kind, (cnt, top, bad) in enumerate(sr.per_kind(rows.kind, slack, self.safety.tol)):
+            if cnt:  # the kinds with rows this frame
+                st.slack_max[kind] = max(st.slack_max[kind], top)
+                st.slack_rows[kind] += bad
         return SafetyResult(u, True, False, rows, slack, movers)
 
     def _qp_set(self, un: np.ndarray, rows: sr.Rows, slack: np.ndarray) -> np.ndarray:
@@ -298,6 +299,13 @@ class SafetyFilter:
         component's part of the QP is solved by its nominal command at cost 0 (the QP is
         separable across components), so leaving it out is exact."""
         n = len(un)
+        two = rows.i2 >= 0
+        bad = slack > self.safety.tol
+        seeds = set(rows.i1[bad].tolist()) | set(rows.i2[bad & two].tolist())
+        seeds |= set(np.flatnonzero(np.hypot(un[:, 0], un[:, 1])
+                                    > self.params.vmax * (1.0 + 1e-12)).tolist())
+        if len(seeds) == n:  # every defender holds a violated row: all of them move
+            return np.arange(n, dtype=np.intp)
         parent = list(range(n))
 
         def root(i: int) -> int:
@@ -306,15 +314,10 @@ class SafetyFilter:
                 i = parent[i]
             return i
 
-        two = rows.i2 >= 0
         for i, j in zip(rows.i1[two].tolist(), rows.i2[two].tolist(), strict=True):
             ri, rj = root(i), root(j)
             if ri != rj:
                 parent[max(ri, rj)] = min(ri, rj)
-        bad = slack > self.safety.tol
-        seeds = set(rows.i1[bad].tolist()) | set(rows.i2[bad & two].tolist())
-        seeds |= set(np.flatnonzero(np.hypot(un[:, 0], un[:, 1])
-                                    > self.params.vmax * (1.0 + 1e-12)).tolist())
         roots = {root(i) for i in seeds}
         return np.array([i for i in range(n) if root(i) in roots], dtype=np.intp)
 
@@ -328,7 +331,7 @@ class SafetyFilter:
         A, b, w, keys = self.dense(rows, movers)
         u0 = un[movers].ravel()
         rho = self.safety.slack_quadratic
-        E0, V0 = np.isin(keys, self._warm[0]), np.isin(keys, self._warm[1])
+        E0, V0 = ss.member(keys, self._warm[0]), ss.member(keys, self._warm[1])
         if self.safety.warm_start and (E0.any() or V0.any()):  # from nothing: piqp is cheaper
             got = ss.active_set(A, b, w, rho, u0, E0, V0)
             if got is not None:
