@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from hand_formulas import h_hand
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_params_wiring_alg4 import hand_cells
@@ -27,17 +28,6 @@ point = st.tuples(coord, coord)
 def in_house(x: float, y: float) -> bool:
     """Eqs. 24-26 on the paper rink: circle r = 15 about (5, 15), y >= -x + 20, y <= x + 10."""
     return (x - 5) ** 2 + (y - 15) ** 2 <= 225 and y >= -x + 20 and y <= x + 10
-
-
-def h_hand(X, X1, X2, d: float) -> float:
-    """Eq. 30 with the length floored at d (the module's documented degenerate rule)."""
-    dx, dy = X2[0] - X1[0], X2[1] - X1[1]
-    length = math.hypot(dx, dy)
-    ex, ey = (dx / length, dy / length) if length > 0 else (1.0, 0.0)
-    a = max(length, d) / 2
-    rx, ry = X[0] - (X1[0] + X2[0]) / 2, X[1] - (X1[1] + X2[1]) / 2
-    alpha, beta = ex * rx + ey * ry, -ey * rx + ex * ry
-    return 1 - alpha**2 / a**2 - beta**2 / (d / 2) ** 2
 
 
 def test_house_on_and_off_each_boundary() -> None:

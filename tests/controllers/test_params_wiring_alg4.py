@@ -14,20 +14,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hand_formulas import h_hand
 from test_params_wiring import phi_hand
 
 from controllers.command import Controller, State
 from controllers.params import CbfSolver, ClampMode, Params
-
-
-def h_hand(X, X1, X2, d: float) -> float:
-    """Eq. 30: 1 - alpha^2/a^2 - beta^2/b^2 in the frame of X1 -> X2, a = l/2, b = d/2."""
-    dx, dy = X2[0] - X1[0], X2[1] - X1[1]
-    length = math.hypot(dx, dy)
-    ex, ey = dx / length, dy / length
-    rx, ry = X[0] - (X1[0] + X2[0]) / 2, X[1] - (X1[1] + X2[1]) / 2
-    alpha, beta = ex * rx + ey * ry, -ey * rx + ex * ry
-    return 1 - alpha**2 / (length / 2) ** 2 - beta**2 / (d / 2) ** 2
 
 
 def fd_grad(f, p, step: float = 1e-7) -> np.ndarray:

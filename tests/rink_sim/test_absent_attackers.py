@@ -11,10 +11,9 @@ would silently name A4 instead of A3. Defender D1 starts on the lane A1 -> A3.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
+from hand_formulas import h_hand
 
 from controllers.params import Params
 from rink_sim.sim.scene import scene_from_dict
@@ -73,15 +72,6 @@ def test_state_holds_the_present_attackers_in_order_with_the_holder_reindexed(sc
     assert tuple(state.attackers[expected]) == pytest.approx(A2[k] if HOLDER[k] == "A2" else A3[k])
 
 
-def h_hand(X, X1, X2, d: float = 0.01) -> float:
-    dx, dy = X2[0] - X1[0], X2[1] - X1[1]
-    length = math.hypot(dx, dy)
-    ex, ey = dx / length, dy / length
-    rx, ry = X[0] - (X1[0] + X2[0]) / 2, X[1] - (X1[1] + X2[1]) / 2
-    alpha, beta = ex * rx + ey * ry, -ey * rx + ex * ry
-    return 1 - alpha**2 / (length / 2) ** 2 - beta**2 / (d / 2) ** 2
-
-
 def test_pass_cut_targets_and_h_come_back_on_the_scene_rows(scene, frames):
     """Every paired defender cuts the lane of a present attacker other than the holder, named by
     its scene id, with command.target its scene row, and h computed against that attacker."""
@@ -96,7 +86,7 @@ def test_pass_cut_targets_and_h_come_back_on_the_scene_rows(scene, frames):
         for di in paired.tolist():
             name = fr.passcut_target[di]
             assert name == ids[fr.command.target[di]] and name != HOLDER[k] and k in pos[name]
-            expected = h_hand(fr.def_pos[di], pos[name][k], pos[HOLDER[k]][k])
+            expected = h_hand(fr.def_pos[di], pos[name][k], pos[HOLDER[k]][k], 0.01)
             assert fr.command.h[di] == pytest.approx(expected, rel=1e-9, abs=1e-9)
             seen.add((k, name))
         unpaired = [i for i in range(len(DEFENDERS)) if i not in paired]
