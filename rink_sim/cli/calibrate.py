@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rink_sim.cli.guards import Named, check_outputs
 from rink_sim.errors import ConfigError
 
 
@@ -68,12 +69,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         raise ConfigError(f"--soft-mirror {args.soft_mirror}: allowed a finite value >= 0")
     inputs = {"soft": float(args.soft_mirror)}
     fit = functools.partial(fit_fold, inputs=inputs)
-    # every output is checked before minutes of fitting, not when it is written
-    outputs = [args.out] + ([args.out.with_suffix(s) for s in (".cv.png", ".cv.deviation.csv")]
-                            if args.cv else [])
-    for path in outputs:
-        atomic.check_output_path(path, "--out")
-    scenes = [load_scene(p) for p in _scene_files(args.scenes)]
+    # every output is checked before minutes of fitting, not when it is written: writable, and
+    # neither an input scene nor another output
+    files = _scene_files(args.scenes)
+    outputs: list[Named] = [("--out", args.out)]
+    if args.cv:
+        outputs += [("--out chart", args.out.with_suffix(".cv.png")),
+                    ("--out deviation table", args.out.with_suffix(".cv.deviation.csv"))]
+    check_outputs([("the input scene", f) for f in files], outputs)
+    scenes = [load_scene(p) for p in files]
     bad = [s.name for s in scenes if s.defenders_real is None]
     if bad:
         raise ConfigError(f"--scenes: {bad[0]!r} has no real defenders; allowed: imported "

@@ -210,3 +210,13 @@ def test_calibrate_checks_its_outputs_before_fitting(tmp_path, capsys, monkeypat
                  "-o", str(tmp_path / "model.json")]) == 2
     assert "model.cv.png" in capsys.readouterr().err
     assert not (tmp_path / "model.json").exists()
+
+
+def test_calibrate_never_writes_its_model_over_an_input_scene(tmp_path, capsys):
+    from rink_sim.cli.main import main
+
+    scene = save_scene(real_scene(), tmp_path / "tiny.json")
+    before = scene.read_bytes()
+    assert main(["calibrate", "--scenes", str(scene), "-o", str(scene)]) == 2
+    assert "same file as the input scene" in capsys.readouterr().err
+    assert scene.read_bytes() == before
