@@ -172,17 +172,21 @@ def _draw_line(ax: Any, s: Series, x: np.ndarray, y: np.ndarray, color: str) -> 
     return handle
 
 
+CHAR_PX = 5.5
+"""About how wide one character of the legend and tick labels is [px] (8.5-9 pt at DPI)."""
+
+
 def _legend_columns(labels: Sequence[str], width_in: float) -> int:
-    """As many legend columns as fit ``width_in`` inches (about 5.5 px per character at 8.5 pt)."""
-    per_col = max(len(lab) for lab in labels) * 5.5 + 45
+    """As many legend columns as fit ``width_in`` inches (:data:`CHAR_PX` a character)."""
+    per_col = max(len(lab) for lab in labels) * CHAR_PX + 45
     return max(1, min(len(labels), int(width_in * DPI * 0.95 // per_col)))
 
 
 def _labels_crowd(ax: Any, cats: Sequence[str]) -> bool:
-    """Would the category labels, set level, run into each other? (~5.5 px a character at the
+    """Would the category labels, set level, run into each other? (:data:`CHAR_PX` a character
     tick font size against the axes' width shared by the categories.)"""
     width_px = ax.get_position().width * ax.figure.get_figwidth() * DPI
-    return max(len(c) for c in cats) * 5.5 + 6 > width_px / max(len(cats), 1)
+    return max(len(c) for c in cats) * CHAR_PX + 6 > width_px / max(len(cats), 1)
 
 
 def _draw_panel(ax: Any, panel: Panel, colors: dict[str, str], show_legend: bool) -> list[Any]:

@@ -132,14 +132,14 @@ def test_importing_the_package_does_not_load_matplotlib():
 def test_bar_labels_turn_only_when_they_would_run_into_each_other() -> None:
     from matplotlib.figure import Figure
 
-    from rink_sim.analysis.charts import _labels_crowd
+    from rink_sim.analysis.charts import CHAR_PX, _labels_crowd
 
     fig = Figure(figsize=PANEL_SIZE_IN, dpi=DPI)
     ax = fig.subplots()
     # the axes' width in pixels, shared by the categories, against ~5.5 px a character
     width_px = ax.get_position().width * PANEL_SIZE_IN[0] * DPI
     assert not _labels_crowd(ax, ["paper", "static", "shadow"])
-    fits = int((width_px / 15 - 6) / 5.5)  # the longest label 15 categories leave room for
+    fits = int((width_px / 15 - 6) / CHAR_PX)  # the longest label 15 categories leave room for
     assert not _labels_crowd(ax, ["x" * fits] * 15)
     assert _labels_crowd(ax, ["x" * (fits + 1)] * 15)
     assert _labels_crowd(ax, ["08-roc-at-finland-p1-pp1"] * 15)
