@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from controllers import safety_builder as sb
 from controllers import safety_rows as sr
 from controllers import safety_solve as ss
 from controllers.cbf import _APOTHEM, _NORMALS
@@ -189,14 +190,14 @@ class SafetyFilter:
         self._seg_e = seg[:, 1] - seg[:, 0]
         self._seg_inv = 1.0 / np.maximum(np.einsum("sj,sj->s", self._seg_e, self._seg_e), 1e-300)
         r, prm = sp_.radius, params
-        self._builder = sr.RowBuilder(
+        self._builder = sb.RowBuilder(
             self.vertices, self.normals, seg, r + sp_.margin_boards, self._seg_clear,
             2 * r + sp_.margin_defenders, 2 * r + sp_.margin_attackers, sp_.alpha, prm.vmax,
             prm.d, prm.alpha_gain)
 
     def rows(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder: int | None,
              target: np.ndarray) -> sr.Rows:
-        """Every CBF row of this frame (:class:`controllers.safety_rows.RowBuilder`)."""
+        """Every CBF row of this frame (:class:`controllers.safety_builder.RowBuilder`)."""
         return self._builder.rows(x, att, vel, target, holder)
 
     def already_safe(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray,
@@ -286,11 +287,13 @@ class SafetyFilter:
         over = speed > vmax
         u[over] *= (vmax / speed[over])[:, None]  # solver tolerance only
         slack = rows.violation(u)
-        st = self.stats
-        for kind, (cnt, top, bad) in enumerate(sr.per_kind(rows.kind, slack, self.safety.tol)):
-            if cnt:  # the kinds with rows this frame
-                st.slack_max[kind] = max(st.slack_max[kind], top)
-                st.slack_rows[kind] += bad
+        st, tol = self.stats, self.safety.tol
+        used = np.flatnonzero(slack > 0.0)  # rows without slack change no counter
+        for kind, val in zip(rows.kind[used].tolist(), slack[used].tolist(), strict=True):
+            if val > st.slack_max[kind]:
+                st.slack_max[kind] = val
+            if val > tol:
+                st.slack_rows[kind] += 1
         return SafetyResult(u, True, False, rows, slack, movers)
 
     def _qp_set(self, un: np.ndarray, rows: sr.Rows, slack: np.ndarray) -> np.ndarray:

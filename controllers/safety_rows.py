@@ -53,7 +53,11 @@ class Kind(IntEnum):
 class Rows:
     """k rows ``a1·u_{i1} + a2·u_{i2} ≥ b``: ``i1``, ``i2`` (k,) ints (``i2 = −1``: none),
     ``a1``, ``a2`` (k, 2), ``b`` (k,), ``kind`` (k,) :class:`Kind` values, ``tag`` (k,) what the
-    row is about besides its defenders (the board edge, the segment, the attacker; −1 none)."""
+    row is about besides its defenders (the board edge, the segment, the attacker; −1 none);
+    ``dense`` optionally the same rows as a (k, 2n) matrix over the stacked command of n
+    defenders and ``key`` the rows' keys (:meth:`keys`), both optional
+    (:class:`controllers.safety_builder.RowBuilder` fills them: ``lhs`` is then one matrix
+    product)."""
 
     i1: np.ndarray
     i2: np.ndarray
@@ -62,10 +66,14 @@ class Rows:
     b: np.ndarray
     kind: np.ndarray
     tag: np.ndarray
+    dense: np.ndarray | None = None
+    key: np.ndarray | None = None
 
     def keys(self) -> np.ndarray:
         """(k,) int64 identity of each row (kind, defenders, tag), the same for the same
         constraint in another frame."""
+        if self.key is not None:
+            return self.key
         return ((self.kind.astype(np.int64) * 1024 + self.i1) * 1024 + self.i2 + 1) * 65536 \
             + self.tag + 1
 
@@ -74,6 +82,9 @@ class Rows:
 
     def lhs(self, u: np.ndarray) -> np.ndarray:
         """``a1·u_{i1} + a2·u_{i2}`` for a stacked command ``u`` (n, 2)."""
+        D = self.dense
+        if D is not None and D.shape[1] == u.size:
+            return D @ u.reshape(-1)
         a1, p = self.a1, u[self.i1]
         out = a1[:, 0] * p[:, 0] + a1[:, 1] * p[:, 1]
         two = np.flatnonzero(self.i2 >= 0)
@@ -222,120 +233,3 @@ def per_kind(kind: np.ndarray, slack: np.ndarray, tol: float
 def all_rows(parts: list[tuple[np.ndarray, ...]]) -> Rows:
     """The row families stacked into one :class:`Rows`."""
     return _pack(parts)
-
-
-class RowBuilder:
-    """All rows of a frame in one pass (the same rows, in the same order, as :func:`all_rows`
-    over :func:`board_rows`, :func:`segment_rows`, :func:`defender_rows`, :func:`attacker_rows`
-    and :func:`passcut_rows`), with what does not change between frames computed once: the
-    boards' normals and offsets, the segments' data, the index arrays per team size. The goal
-    frames, defender pairs and attackers are one block of squared-distance rows (one numpy pass;
-    each row dropped by the same exact test as its family's, so the midpoint screen of
-    :func:`segment_rows` is not needed).
-
-    Args:
-        vertices, normals: (K, 2) outline vertices and inward unit normals.
-        segments: (S, 2, 2) static segments.
-        board_gap, segment_gap, defender_gap, attacker_gap: the clearances [m].
-        alpha, vmax, d, gamma: the rows' gain, the speed limit, the pass cut's d and gain.
-    """
-
-    def __init__(self, vertices: np.ndarray, normals: np.ndarray, segments: np.ndarray,
-                 board_gap: float, segment_gap: float, defender_gap: float,
-                 attacker_gap: float, alpha: float, vmax: float, d: float,
-                 gamma: float) -> None:
-        self.normals = np.ascontiguousarray(normals, dtype=float)
-        self.nT = np.ascontiguousarray(self.normals.T)
-        self.offsets = np.einsum("kj,kj->k", vertices, normals)
-        self.segments = segments
-        self.gaps = (board_gap, segment_gap, defender_gap, attacker_gap)
-        self.alpha, self.vmax, self.d, self.gamma = alpha, vmax, d, gamma
-        if len(segments):
-            self.seg_p = segments[:, 0]
-            self.seg_ab = segments[:, 1] - segments[:, 0]
-            self.seg_n2 = np.einsum("sj,sj->s", self.seg_ab, self.seg_ab)
-        self._idx: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
-
-    def _index(self, n: int, m: int) -> tuple[np.ndarray, ...]:
-        """The point rows' layout for n defenders and m attackers (segments, then defender
-        pairs, then attackers; each block in the order of its family function): defender,
-        second defender, tag, kind, gap², denominator scale, coefficient divisor, threshold
-        factor, the pair block's (i, j), the attacker block's attacker index."""
-        got = self._idx.get((n, m))
-        if got is None:
-            S = len(self.segments)
-            _, gs, gd, ga = self.gaps
-            root2 = math.sqrt(2.0)
-            di, dj = np.triu_indices(n, 1)
-            ai, aj = np.repeat(np.arange(n), m), np.tile(np.arange(m), n)
-            blocks = [(np.repeat(np.arange(n), S), np.full(n * S, -1), np.tile(np.arange(S), n),
-                       Kind.SEGMENTS, gs, 2.0, 1.0, 1.0),
-                      (di, dj, np.full(len(di), -1), Kind.DEFENDERS, gd, 2.0 * root2, root2,
-                       root2),
-                      (ai, np.full(n * m, -1), aj, Kind.ATTACKERS, ga, 2.0, 1.0, 1.0)]
-            cols: list[np.ndarray] = []
-            for c in range(3):
-                cols.append(np.concatenate([blk[c] for blk in blocks]).astype(np.intp))
-            for c, dt in ((3, np.intp), (4, float), (5, float), (6, float), (7, float)):
-                vals = [blk[c] ** 2 if c == 4 else blk[c] for blk in blocks]
-                cols.append(np.repeat(np.array(vals, dtype=dt), [len(blk[0]) for blk in blocks]))
-            got = (*cols, -self.vmax * cols[7], di, dj, aj)
-            self._idx[(n, m)] = got
-        return got
-
-    def rows(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray,
-             holder: int | None) -> Rows:
-        """Every row of the frame, as :class:`Rows`."""
-        alpha, vmax = self.alpha, self.vmax
-        n, m, S = len(x), len(att), len(self.segments)
-        I1, I2, TAG, KIND, G2, SCALE, DIV, _, THR, di, dj, aj = self._index(n, m)
-        # boards: half-planes
-        bb = -alpha * ((x @ self.nT - self.offsets) - self.gaps[0])
-        bi, bk = np.nonzero(bb > -vmax)
-        # every squared-distance row at once: goal frames, defender pairs, attackers
-        diff = np.empty((len(I1), 2))
-        nS = n * S
-        if S:
-            p, ab = self.seg_p, self.seg_ab
-            apx = x[:, 0, None] - p[None, :, 0]
-            apy = x[:, 1, None] - p[None, :, 1]
-            t = np.clip((apx * ab[:, 0] + apy * ab[:, 1]) / self.seg_n2, 0.0, 1.0)
-            diff[:nS, 0] = (apx - t * ab[:, 0]).reshape(-1)
-            diff[:nS, 1] = (apy - t * ab[:, 1]).reshape(-1)
-        np.subtract(x[di], x[dj], out=diff[nS:nS + len(di)])
-        np.subtract(x[I1[nS + len(di):]], att[aj], out=diff[nS + len(di):])
-        dist = np.hypot(diff[:, 0], diff[:, 1])
-        zero = dist == 0.0
-        if zero.any():
-            e = diff / np.where(zero, 1.0, dist)[:, None]
-            e[zero] = (1.0, 0.0)
-        else:
-            e = diff / dist[:, None]
-        b = -alpha * (dist * dist - G2) / (SCALE * np.maximum(dist, 1e-12))
-        if m:
-            va, ea = vel[aj], e[nS + len(di):]
-            b[nS + len(di):] += ea[:, 0] * va[:, 0] + ea[:, 1] * va[:, 1]
-        keep = np.flatnonzero(b > THR)
-        a = e[keep] / DIV[keep, None]
-        i2 = I2[keep]
-        a2 = np.where((i2 >= 0)[:, None], -a, 0.0)
-        parts_i1, parts_i2 = [bi, I1[keep]], [np.full(len(bi), -1, dtype=np.intp), i2]
-        parts_a1, parts_a2 = [self.normals[bk], a], [np.zeros((len(bi), 2)), a2]
-        parts_b, parts_tag = [bb[bi, bk], b[keep]], [bk, TAG[keep]]
-        parts_kind = [np.zeros(len(bi), dtype=np.intp), KIND[keep]]
-        # pass cut
-        if holder is not None and (target >= 0).any():
-            pi, _, pc, _, pb, _, pt = passcut_rows(x, att, vel, target, holder, self.d,
-                                                   self.gamma)
-            parts_i1.append(pi)
-            parts_i2.append(np.full(len(pi), -1, dtype=np.intp))
-            parts_a1.append(pc)
-            parts_a2.append(np.zeros((len(pi), 2)))
-            parts_b.append(pb)
-            parts_tag.append(pt)
-            parts_kind.append(np.full(len(pi), int(Kind.PASSCUT), dtype=np.intp))
-        return Rows(np.concatenate(parts_i1).astype(np.intp, copy=False),
-                    np.concatenate(parts_i2), np.concatenate(parts_a1),
-                    np.concatenate(parts_a2), np.concatenate(parts_b),
-                    np.concatenate(parts_kind),
-                    np.concatenate(parts_tag).astype(np.intp, copy=False))

@@ -21,7 +21,6 @@ solver qpsolvers knows) keeps the qpsolvers path.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -29,6 +28,8 @@ import scipy.sparse as sp
 
 from controllers import safety_rows as sr
 from controllers.cbf import _APOTHEM, _NORMALS
+from controllers.safety_active import active_set as active_set  # re-exported
+from controllers.safety_active import independent as independent
 
 
 def kkt_residual(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
@@ -55,38 +56,6 @@ def kkt_residual(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np
     return max(stat, bound)
 
 
-def independent(A: np.ndarray, order: np.ndarray, tol: float = 1e-8) -> np.ndarray:
-    """The rows ``order`` of A, in that priority order, each kept when its distance to the span
-    of the rows kept before it exceeds ``tol`` times its norm (Gram–Schmidt; at most p rows)."""
-    p = A.shape[1]
-    if 0 < len(order) <= p:  # shortcut: the Gram matrix's Cholesky diagonal is the residuals'
-        R = A[order]          # norms; far above the threshold, every row is kept either way
-        try:
-            d = np.diag(np.linalg.cholesky(R @ R.T))
-            if bool(np.all(d > 1e-4 * np.maximum(1.0, np.sqrt(np.einsum("kj,kj->k", R, R))))):
-                return np.asarray(order, dtype=np.intp)
-        except np.linalg.LinAlgError:
-            pass
-    basis = np.empty((p, p))
-    kept: list[int] = []
-    nb = 0
-    for j in order.tolist():
-        a = A[j]
-        if nb:
-            bk = basis[:nb]
-            res = a - bk.T @ (bk @ a)
-        else:
-            res = a
-        nr = math.sqrt(float(res @ res))
-        if nr > tol * max(1.0, math.sqrt(float(a @ a))):
-            basis[nb] = res / nr
-            nb += 1
-            kept.append(j)
-            if nb == p:
-                break
-    return np.array(kept, dtype=np.intp)
-
-
 def member(keys: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """``np.isin(keys, ref)`` for int keys, by a sorted search (ref is small)."""
     if len(ref) == 0 or len(keys) == 0:
@@ -94,79 +63,6 @@ def member(keys: np.ndarray, ref: np.ndarray) -> np.ndarray:
     s = np.sort(ref)
     pos = np.minimum(np.searchsorted(s, keys), len(s) - 1)
     return s[pos] == keys
-
-
-def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
-               E0: np.ndarray, V0: np.ndarray, max_iter: int = 6, tol: float = 1e-9
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """The QP's solution by primal–dual active-set iterations from the guess ``E0`` (rows at
-    ``r = 0``) and ``V0`` (soft rows violated), bool (K,) masks, typically the previous frame's:
-    ``(u, E, V)`` once every KKT condition of the module docstring holds within ``tol`` (then u
-    *is* the optimum), None when ``max_iter`` iterations did not get there.
-
-    Each iteration solves the equality-constrained problem of the guess in closed form, then
-    moves out of E the rows with a negative multiplier, from E to V the soft rows whose
-    multiplier exceeds their weight, back to E the V rows now satisfied, and into E the other
-    violated rows; E is cut to independent rows, those kept from before first."""
-    p, K = len(un), len(b)
-    soft = np.isfinite(w)
-    V = V0 & soft
-    Em = np.zeros(K, dtype=bool)
-    Em[independent(A, np.flatnonzero(E0 & ~V))] = True
-    eye = np.eye(p)
-    for _ in range(max_iter):
-        if V.any():
-            AV = A[V]
-            H = eye + rho * (AV.T @ AV)
-            g = un + AV.T @ (w[V] + rho * b[V])
-        else:
-            H, g = eye, un
-        E = np.flatnonzero(Em)
-        try:
-            if len(E):
-                AE = A[E]
-                if V.any():
-                    L = np.linalg.cholesky(H)
-                    Y = np.linalg.solve(L, np.column_stack([AE.T, g]))  # L⁻¹ [Aᴱᵀ g]
-                    LA, Lg = Y[:, :-1], Y[:, -1]
-                    mu = np.linalg.solve(LA.T @ LA, b[E] - LA.T @ Lg)
-                    u = np.linalg.solve(L.T, Lg + LA @ mu)
-                else:  # H = I = L: the same steps without the factorisation
-                    mu = np.linalg.solve(AE @ AE.T, b[E] - AE @ g)
-                    u = g + AE.T @ mu
-            else:
-                mu = np.zeros(0)
-                u = np.linalg.solve(H, g)
-        except np.linalg.LinAlgError:
-            return None
-        r = b - A @ u
-        muf = np.zeros(K)
-        muf[E] = mu
-        neg = Em & (muf < -tol)
-        big = Em & soft & (muf > w + tol)
-        fresh = ~Em & ~V & (r > tol)
-        back = V & (r < -tol)
-        if not (neg.any() or big.any() or fresh.any() or back.any()):
-            return u, Em, V
-        V = (V & ~back) | big
-        new = fresh | back
-        kept = np.flatnonzero(Em & ~neg & ~big)
-        cand = np.flatnonzero(new)[np.argsort(-r[new], kind="stable")]
-        chosen = independent(A, np.concatenate([kept, cand]))
-        Em = np.zeros(K, dtype=bool)
-        Em[chosen] = True
-        if not (neg.any() or big.any() or back.any()) and len(chosen) == len(kept):
-            # every violated row depends on E: swap the most violated one in for the row of E
-            # whose multiplier reaches zero first as its own grows (Goldfarb–Idnani's step)
-            c = int(cand[0])
-            t = np.linalg.lstsq(A[kept].T, A[c], rcond=None)[0]
-            pos = t > 1e-12
-            if not pos.any():
-                return None
-            ratio = np.where(pos, muf[kept] / np.where(pos, t, 1.0), np.inf)
-            Em[kept[int(np.argmin(ratio))]] = False
-            Em[c] = True
-    return None
 
 
 def slack_form(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray
@@ -248,20 +144,7 @@ def dense_qp(rows: sr.Rows, movers: np.ndarray, weights: np.ndarray, vmax: float
     defender), then each mover's polygon edges ``−N·uᵢ ≥ −vmax cos(π/32)`` (hard, ``w = inf``):
     ``edges[i]`` of the i-th mover, all 32 when ``edges`` is None."""
     m = len(movers)
-    n = 1 + max(int(rows.i1.max(initial=-1)), int(rows.i2.max(initial=-1)),
-                int(movers.max(initial=-1)))
     ne = len(_NORMALS)
-    local: np.ndarray | None = None
-    sel: np.ndarray | slice = slice(None)
-    if m == n and np.array_equal(movers, np.arange(n)):  # all move (the common case): as is
-        l1, i2, a1, a2 = rows.i1, rows.i2, rows.a1, rows.a2
-    else:
-        local = np.full(n, -1, dtype=np.intp)
-        local[movers] = np.arange(m)
-        l1 = local[rows.i1]
-        sel = np.flatnonzero(l1 >= 0)
-        l1, i2, a1, a2 = l1[sel], rows.i2[sel], rows.a1[sel], rows.a2[sel]
-    k = len(l1)
     if edges is None or m == 0:
         pb, pw, pk, poly = _polygon_rows(m, movers, vmax)
     else:
@@ -271,6 +154,46 @@ def dense_qp(rows: sr.Rows, movers: np.ndarray, weights: np.ndarray, vmax: float
         pb = np.full(len(poly), -vmax * _APOTHEM)
         pw = np.full(len(poly), np.inf)
         pk = -1 - (ne * movers[pick // ne] + pick % ne)
+    sel: np.ndarray | slice = slice(None)
+    D = rows.dense
+    if D is not None:  # the builder's dense rows: their movers' part
+        nt = D.shape[1] // 2
+        if m == nt and np.array_equal(movers, np.arange(nt)):  # all move (the common case)
+            cbf = D
+        else:
+            inm = np.zeros(nt, dtype=bool)
+            inm[movers] = True
+            sel = np.flatnonzero(inm[rows.i1])
+            cbf = D[np.ix_(sel, (2 * movers[:, None] + np.arange(2)).reshape(-1))]
+        A = np.empty((len(cbf) + len(poly), 2 * m))
+        A[:len(cbf)] = cbf
+        A[len(cbf):] = poly
+    else:
+        A, sel = _scatter(rows, movers, poly)
+    b = np.concatenate([rows.b[sel], pb])
+    w = np.concatenate([weights[rows.kind[sel]], pw])
+    keys = np.concatenate([rows.keys()[sel], pk])
+    return A, b, w, keys
+
+
+def _scatter(rows: sr.Rows, movers: np.ndarray, poly: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray | slice]:
+    """The movers' CBF rows of ``rows`` scattered into a dense matrix over their stacked
+    command, the polygon rows ``poly`` below them, and the selection of ``rows`` taken."""
+    m = len(movers)
+    n = 1 + max(int(rows.i1.max(initial=-1)), int(rows.i2.max(initial=-1)),
+                int(movers.max(initial=-1)))
+    local: np.ndarray | None = None
+    sel: np.ndarray | slice = slice(None)
+    if m == n and np.array_equal(movers, np.arange(n)):  # all move: as is
+        l1, i2, a1, a2 = rows.i1, rows.i2, rows.a1, rows.a2
+    else:
+        local = np.full(n, -1, dtype=np.intp)
+        local[movers] = np.arange(m)
+        l1 = local[rows.i1]
+        sel = np.flatnonzero(l1 >= 0)
+        l1, i2, a1, a2 = l1[sel], rows.i2[sel], rows.a1[sel], rows.a2[sel]
+    k = len(l1)
     A = np.zeros((k + len(poly), 2 * m))
     flat = A.reshape(-1)
     base = np.arange(k) * (2 * m) + 2 * l1
@@ -283,10 +206,7 @@ def dense_qp(rows: sr.Rows, movers: np.ndarray, weights: np.ndarray, vmax: float
         flat[base2] = a2[two, 0]
         flat[base2 + 1] = a2[two, 1]
     A[k:] = poly
-    b = np.concatenate([rows.b[sel], pb])
-    w = np.concatenate([weights[rows.kind[sel]], pw])
-    keys = np.concatenate([rows.keys()[sel], pk])
-    return A, b, w, keys
+    return A, sel
 
 
 _POLY_ROWS: dict[tuple[bytes, float], tuple[np.ndarray, ...]] = {}

@@ -1,0 +1,207 @@
+"""The safety QP's rows of one frame in one pass (:class:`RowBuilder`, the filter's hot path).
+
+The same rows, in the same order and with the same identities, as
+:func:`controllers.safety_rows.all_rows` over the row families (:func:`~controllers.safety_rows.
+board_rows`, ``segment_rows``, ``defender_rows``, ``attacker_rows``, ``passcut_rows``), each
+coefficient computed by the same floating-point operations. What does not change between frames
+is computed once per team size: the boards' normals and offsets, the segments' data, the layout
+of the squared-distance rows (the goal frames, the defender pairs and the attackers are one block,
+one numpy pass; each row dropped by its family's exact test), the rows' identities (keys), and the
+scatter pattern of the dense matrix ``Rows.dense`` over the stacked command, which the filter then
+uses for every row product (``Rows.lhs``) and the QP (:func:`controllers.safety_solve.dense_qp`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers import cbf
+from controllers.safety_rows import Kind, Rows
+
+
+def _key(kind: np.ndarray | int, i1: np.ndarray, i2: np.ndarray | int,
+         tag: np.ndarray | int) -> np.ndarray:
+    """:meth:`Rows.keys` of rows given by their columns."""
+    return ((np.asarray(kind, dtype=np.int64) * 1024 + i1) * 1024 + i2 + 1) * 65536 + tag + 1
+
+
+# the integer columns of a layout's candidate rows
+_I1, _I2, _I2D, _TAG, _KIND, _KEY = range(6)
+
+
+@dataclass(frozen=True, eq=False)
+class _Layout:
+    """Every candidate row of n defenders and m attackers, in the rows' order: the boards
+    (n × K, defender-major), the segments (n × S), the defender pairs, the attackers (n × m),
+    one pass-cut slot per defender. ``cols`` (R, 6) int: defender, second defender (−1 none),
+    second defender's column block in ``dense`` (n, a dummy, when none), tag, kind, key (the
+    pass-cut slots' tag and key are the frame's); ``thr`` (R,) the exact drop test (a row is kept
+    when ``b > thr``); ``g2``, ``neg_alpha``, ``scale``, ``div`` per squared-distance row;
+    ``sign2`` (R,) −1 on pair rows, 0 elsewhere (``a2 = sign2 a1``); ``diff_map`` the ±1 matrix
+    taking the defenders and attackers stacked to the pair and attacker differences; the
+    buffers ``bbuf`` (R,) and ``abuf`` (R, 2) the frame's b and a1 are written into (the boards'
+    a1 preset: their normals)."""
+
+    cols: np.ndarray
+    thr: np.ndarray
+    g2: np.ndarray
+    neg_alpha: float
+    scale: np.ndarray
+    div: np.ndarray
+    sign2: np.ndarray
+    diff_map: np.ndarray
+    aj: np.ndarray
+    bbuf: np.ndarray
+    abuf: np.ndarray
+    n_board: int
+    n_seg: int
+    n_pair: int
+    n_att: int
+
+
+class RowBuilder:
+    """Every row of a frame (module docstring).
+
+    Args:
+        vertices, normals: (K, 2) outline vertices and inward unit normals.
+        segments: (S, 2, 2) static segments.
+        board_gap, segment_gap, defender_gap, attacker_gap: the clearances [m].
+        alpha, vmax, d, gamma: the rows' gain, the speed limit, the pass cut's d and gain.
+    """
+
+    def __init__(self, vertices: np.ndarray, normals: np.ndarray, segments: np.ndarray,
+                 board_gap: float, segment_gap: float, defender_gap: float,
+                 attacker_gap: float, alpha: float, vmax: float, d: float,
+                 gamma: float) -> None:
+        self.normals = np.ascontiguousarray(normals, dtype=float)
+        offsets = np.einsum("kj,kj->k", vertices, normals)
+        # b = −α (n·x − o − gap) = x·(−α n) + α (o + gap)
+        self.board_map = np.ascontiguousarray(-alpha * self.normals.T)
+        self.board_off = alpha * (offsets + board_gap)
+        self.segments = segments
+        self.gaps = (board_gap, segment_gap, defender_gap, attacker_gap)
+        self.alpha, self.vmax, self.d, self.gamma = alpha, vmax, d, gamma
+        if len(segments):
+            self.seg_p = segments[:, 0]
+            self.seg_ab = segments[:, 1] - segments[:, 0]
+            self.seg_n2 = np.einsum("sj,sj->s", self.seg_ab, self.seg_ab)
+        self._idx: dict[tuple[int, int], _Layout] = {}
+        self._arange = np.arange(0)
+
+    def _layout(self, n: int, m: int) -> _Layout:
+        got = self._idx.get((n, m))
+        if got is not None:
+            return got
+        K, S = len(self.board_off), len(self.segments)
+        _, gs, gd, ga = self.gaps
+        root2 = math.sqrt(2.0)
+        di, dj = np.triu_indices(n, 1)
+        ai, aj = np.repeat(np.arange(n), m), np.tile(np.arange(m), n)
+        none = np.full
+        blocks = [  # i1, i2, tag, kind, gap, scale, div, threshold factor
+            (np.repeat(np.arange(n), K), none(n * K, -1), np.tile(np.arange(K), n),
+             Kind.BOARDS, 0.0, 1.0, 1.0, 1.0),
+            (np.repeat(np.arange(n), S), none(n * S, -1), np.tile(np.arange(S), n),
+             Kind.SEGMENTS, gs, 2.0, 1.0, 1.0),
+            (di, dj, none(len(di), -1), Kind.DEFENDERS, gd, 2.0 * root2, root2, root2),
+            (ai, none(n * m, -1), aj, Kind.ATTACKERS, ga, 2.0, 1.0, 1.0),
+            (np.arange(n), none(n, -1), none(n, -1), Kind.PASSCUT, 0.0, 1.0, 1.0, np.inf)]
+        size = [len(blk[0]) for blk in blocks]
+        i1, i2, tag = (np.concatenate([blk[c] for blk in blocks]).astype(np.intp)
+                       for c in range(3))
+        kind, g2, scale, div, thr = (np.repeat(np.array(
+            [blk[c] ** 2 if c == 4 else blk[c] for blk in blocks], dtype=float), size)
+            for c in range(3, 8))
+        kind = kind.astype(np.intp)
+        cols = np.column_stack([i1, i2, np.where(i2 >= 0, i2, n), tag, kind,
+                                _key(kind, i1, i2, tag)])
+        npt = n * S + len(di) + n * m
+        pts = slice(n * K + n * S, n * K + npt)
+        diff_map = np.zeros((npt - n * S, n + m))
+        rr = np.arange(npt - n * S)
+        diff_map[rr, i1[pts]] = 1.0
+        diff_map[rr, np.concatenate((dj, n + aj))] -= 1.0
+        abuf = np.zeros((len(i1), 2))
+        abuf[:n * K] = np.tile(self.normals, (n, 1))
+        sl = slice(n * K, n * K + npt)
+        got = _Layout(cols, -self.vmax * thr, g2[sl], -self.alpha, scale[sl],
+                      div[sl, None], np.where(i2 >= 0, -1.0, 0.0), diff_map, aj,
+                      np.empty(len(i1)), abuf, n * K, n * S, len(di), n * m)
+        self._idx[(n, m)] = got
+        if len(self._arange) < len(i1):
+            self._arange = np.arange(len(i1))
+        return got
+
+    def rows(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray,
+             holder: int | None) -> Rows:
+        """Every row of the frame, as :class:`Rows` with ``dense`` and ``key`` filled."""
+        n, m, S = len(x), len(att), len(self.segments)
+        L = self._layout(n, m)
+        nK, nS, npd, na = L.n_board, L.n_seg, L.n_pair, L.n_att
+        b, a = L.bbuf, L.abuf
+        # boards: half-planes
+        bv = b[:nK].reshape(n, len(self.board_off))
+        np.matmul(x, self.board_map, out=bv)
+        bv += self.board_off
+        # every squared-distance row at once: goal frames, defender pairs, attackers
+        o = nK + nS + npd + na
+        diff = a[nK:o]
+        if S:
+            p, ab = self.seg_p, self.seg_ab
+            ap = x[:, None, :] - p[None, :, :]
+            t = np.einsum("nsj,sj->ns", ap, ab) / self.seg_n2
+            np.maximum(t, 0.0, out=t)
+            np.minimum(t, 1.0, out=t)
+            np.subtract(ap, t[..., None] * ab, out=diff[:nS].reshape(n, S, 2))
+        np.matmul(L.diff_map, np.concatenate((x, att)) if m else x, out=diff[nS:])
+        dist = np.hypot(diff[:, 0], diff[:, 1])
+        if dist.min(initial=np.inf) >= 1e-12:
+            den = L.scale * dist
+            diff /= dist[:, None]
+        else:  # a zero vector: the direction (1, 0), the distance floored
+            zero = dist == 0.0
+            diff /= np.where(zero, 1.0, dist)[:, None]
+            diff[zero] = (1.0, 0.0)
+            den = L.scale * np.maximum(dist, 1e-12)
+        bp = b[nK:o]
+        np.multiply(dist, dist, out=bp)
+        bp -= L.g2
+        bp *= L.neg_alpha
+        bp /= den
+        if m:
+            ea = diff[nS + npd:]
+            bp[nS + npd:] += np.add.reduce(ea * vel[L.aj], axis=1)
+        diff /= L.div
+        # pass cut: one slot per defender, kept only when the defender has a usable row
+        b[o:] = -np.inf
+        if holder is not None and (target >= 0).any():
+            hx = (float(att[holder, 0]), float(att[holder, 1]))
+            hv = (float(vel[holder, 0]), float(vel[holder, 1]))
+            for di in np.flatnonzero(target >= 0).tolist():
+                ai = int(target[di])
+                ax, ay, bh, usable = cbf.cbf_row_unchecked(
+                    (float(x[di, 0]), float(x[di, 1])), (float(att[ai, 0]), float(att[ai, 1])),
+                    hx, (float(vel[ai, 0]), float(vel[ai, 1])), hv, self.d, self.gamma)
+                if usable:
+                    a[o + di] = (ax, ay)
+                    b[o + di] = bh
+        keep = np.flatnonzero(b > L.thr)
+        cols = L.cols[keep]
+        npc = len(keep) - int(np.searchsorted(keep, o))
+        if npc:  # the pass-cut rows' tag (their receiver) and key
+            pc = cols[-npc:]
+            pc[:, _TAG] = target[pc[:, _I1]]
+            pc[:, _KEY] = _key(int(Kind.PASSCUT), pc[:, _I1], -1, pc[:, _TAG])
+        a1 = a[keep]
+        a2 = a1 * L.sign2[keep, None]
+        k = len(keep)
+        # the dense rows over the stacked command: a1 at defender i1's columns, a2 at i2's
+        D = np.zeros((k, n + 1, 2))
+        rk = self._arange[:k]
+        D[rk, cols[:, _I1]] = a1
+        D[rk, cols[:, _I2D]] = a2
+        return Rows(cols[:, _I1], cols[:, _I2], a1, a2, b[keep], cols[:, _KIND],
+                    cols[:, _TAG], D[:, :n].reshape(k, 2 * n), cols[:, _KEY])
