@@ -157,6 +157,10 @@ def _inward_normals(outline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return poly, np.column_stack([-edge[:, 1], edge[:, 0]]) / length[:, None]
 
 
+_NONE = np.zeros(0, dtype=np.intp)
+_NONE.setflags(write=False)
+
+
 class SafetyFilter:
     """The safety QP of the module docstring; build once per run, call :meth:`filter` per frame.
 
@@ -260,22 +264,24 @@ class SafetyFilter:
         self.stats.frames += 1
         vmax = self.params.vmax
         fast = np.hypot(un[:, 0], un[:, 1]) > vmax * (1.0 + 1e-12)
-        none = np.zeros(0, dtype=np.intp)
+        any_fast = bool(fast.any())
         # the screen is a shortcut to the same answer; after a QP frame, the rows are needed
-        if not force_qp and not self._after_qp and not np.any(fast) and self.already_safe(
+        if not force_qp and not self._after_qp and not any_fast and self.already_safe(
                 x, att, vel, un):
             pi, _, pa, _, pb, _, _ = sr.passcut_rows(x, att, vel, tgt, holder, self.params.d,
                                                   self.params.alpha_gain)
             if not (pb - (pa[:, 0] * un[pi, 0] + pa[:, 1] * un[pi, 1]) > self.safety.tol).any():
-                return SafetyResult(un, False, False, None, np.zeros(0), none)
+                return SafetyResult(un, False, False, None, np.zeros(0), _NONE)
         rows = self.rows(x, att, vel, holder, tgt)
-        slack = rows.violation(un)
-        if not force_qp and not np.any(fast) and not np.any(slack > self.safety.tol):
+        r0 = rows.b - rows.lhs(un)
+        bad = r0 > self.safety.tol
+        if not force_qp and not any_fast and not bad.any():
             self._after_qp = False
-            return SafetyResult(un, False, False, rows, slack, none)
+            return SafetyResult(un, False, False, rows, np.maximum(0.0, r0), _NONE)
+        slack = r0
         self.stats.solves += 1
         self._after_qp = True
-        movers = np.arange(n) if force_qp else self._qp_set(un, rows, slack)
+        movers = np.arange(n) if force_qp else self._qp_set(un, rows, slack, bad, fast)
         um = self._solve(un, rows, movers)
         u = un.copy()
         if um is None:
@@ -285,7 +291,8 @@ class SafetyFilter:
         u[movers] = um
         speed = np.hypot(u[:, 0], u[:, 1])
         over = speed > vmax
-        u[over] *= (vmax / speed[over])[:, None]  # solver tolerance only
+        if over.any():
+            u[over] *= (vmax / speed[over])[:, None]  # solver tolerance only
         slack = rows.violation(u)
         st, tol = self.stats, self.safety.tol
         used = np.flatnonzero(slack > 0.0)  # rows without slack change no counter
@@ -296,19 +303,26 @@ class SafetyFilter:
                 st.slack_rows[kind] += 1
         return SafetyResult(u, True, False, rows, slack, movers)
 
-    def _qp_set(self, un: np.ndarray, rows: sr.Rows, slack: np.ndarray) -> np.ndarray:
+    def _qp_set(self, un: np.ndarray, rows: sr.Rows, slack: np.ndarray,
+                bad: np.ndarray | None = None, fast: np.ndarray | None = None) -> np.ndarray:
         """The defenders the QP must move: every connected component (linked by the
         defender–defender rows) holding a violated row or an over-fast command. Every other
         component's part of the QP is solved by its nominal command at cost 0 (the QP is
-        separable across components), so leaving it out is exact."""
+        separable across components), so leaving it out is exact. ``bad`` (rows violated beyond
+        ``tol``) and ``fast`` (over-fast commands) as the caller computed them, or None."""
         n = len(un)
-        two = rows.i2 >= 0
-        bad = slack > self.safety.tol
-        seeds = set(rows.i1[bad].tolist()) | set(rows.i2[bad & two].tolist())
-        seeds |= set(np.flatnonzero(np.hypot(un[:, 0], un[:, 1])
-                                    > self.params.vmax * (1.0 + 1e-12)).tolist())
-        if len(seeds) == n:  # every defender holds a violated row: all of them move
+        if bad is None:
+            bad = slack > self.safety.tol
+        if fast is None:
+            fast = np.hypot(un[:, 0], un[:, 1]) > self.params.vmax * (1.0 + 1e-12)
+        hit = np.zeros(n + 1, dtype=bool)  # the last entry takes the rows' i2 = −1
+        hit[rows.i1[bad]] = True
+        hit[rows.i2[bad]] = True
+        hit[:n] |= fast
+        if hit[:n].all():  # every defender holds a violated row: all of them move
             return np.arange(n, dtype=np.intp)
+        seeds = np.flatnonzero(hit[:n]).tolist()
+        two = rows.i2 >= 0
         parent = list(range(n))
 
         def root(i: int) -> int:

@@ -53,9 +53,11 @@ def independent(A: np.ndarray, order: np.ndarray, tol: float = 1e-8) -> np.ndarr
         R = A[order]          # norms; far above the threshold, every row is kept either way
         G = R @ R.T
         c, info = _dpotrf(G, lower=1)
-        if info == 0 and bool(np.all(np.diagonal(c) > 1e-4 * np.sqrt(np.maximum(
-                1.0, np.diagonal(G))))):
-            return np.asarray(order, dtype=np.intp)
+        if info == 0:
+            d, g = np.diagonal(c), np.diagonal(G)
+            if float(d.min()) > 1e-4 * math.sqrt(max(1.0, float(g.max()))) or bool(
+                    np.all(d > 1e-4 * np.sqrt(np.maximum(1.0, g)))):
+                return np.asarray(order, dtype=np.intp)
     basis = np.empty((p, p))
     kept: list[int] = []
     nb = 0
@@ -76,34 +78,52 @@ def independent(A: np.ndarray, order: np.ndarray, tol: float = 1e-8) -> np.ndarr
     return np.array(kept, dtype=np.intp)
 
 
+def _schur_solve(AE: np.ndarray, S: np.ndarray, rhs: np.ndarray, check: bool
+                 ) -> tuple[np.ndarray, bool]:
+    """μ = S⁻¹ rhs for the Schur complement ``S = A_E H⁻¹ A_Eᵀ`` and, with ``check``, whether
+    its Cholesky pivots show E as independent as :func:`independent`'s shortcut asks (False:
+    not shown, μ then unusable). Sound: pivot k of S is row k's distance to the span of the
+    rows before it in the metric of H⁻¹ ⪯ I, at most its Euclidean distance, the pivot of the
+    Gram matrix that :func:`independent` tests; and the threshold here, with the Frobenius
+    norm of A_E, is at least the one there."""
+    if not check:
+        return _spd_solve(S, rhs), True
+    c, info = _dpotrf(S, lower=1)
+    if info != 0 or not float(np.diagonal(c).min()) > 1e-4 * math.sqrt(max(
+            1.0, float(np.vdot(AE, AE)))):
+        return rhs, False
+    return _dpotrs(c, rhs, lower=1)[0], True
+
+
 def _equality_step(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
-                   E: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """u and the multipliers μ of the rows E of the module docstring's equality problem."""
+                   E: np.ndarray, V: np.ndarray, check: bool = False
+                   ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """u and the multipliers μ of the rows E of the module docstring's equality problem, and
+    (with ``check``) whether E is shown independent (:func:`_schur_solve`; False: u, μ
+    unusable)."""
+    p = len(un)
     if V.any():
         AV = A[V]
         H = AV.T @ AV
-        H *= rho
-        H.flat[::len(un) + 1] += 1.0
+        if rho != 1.0:
+            H *= rho
+        H.flat[::p + 1] += 1.0
         g = un + AV.T @ (w[V] + rho * b[V])
         L, info = _dpotrf(H, lower=1)
         if info != 0:
             raise _Singular
         if len(E) == 0:
-            x, info = _dpotrs(L, g, lower=1)
-            return x, np.zeros(0)
+            return _dpotrs(L, g, lower=1)[0], np.zeros(0), True
         AE = A[E]
-        rhs = np.empty((len(un), len(E) + 1))
-        rhs[:, :-1] = AE.T
-        rhs[:, -1] = g
-        X, info = _dpotrs(L, rhs, lower=1)
-        XA, xg = X[:, :-1], X[:, -1]
-        mu = _spd_solve(AE @ XA, b[E] - AE @ xg)
-        return xg + XA @ mu, mu
+        XA = _dpotrs(L, AE.T, lower=1)[0]
+        xg = _dpotrs(L, g, lower=1)[0]
+        mu, ok = _schur_solve(AE, AE @ XA, b[E] - AE @ xg, check)
+        return xg + XA @ mu, mu, ok
     if len(E) == 0:
-        return un.copy(), np.zeros(0)
+        return un.copy(), np.zeros(0), True
     AE = A[E]  # H = I: the same steps without the factorisation of H
-    mu = _spd_solve(AE @ AE.T, b[E] - AE @ un)
-    return un + AE.T @ mu, mu
+    mu, ok = _schur_solve(AE, AE @ AE.T, b[E] - AE @ un, check)
+    return un + AE.T @ mu, mu, ok
 
 
 def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
@@ -121,32 +141,35 @@ def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.n
     K = len(b)
     soft = np.isfinite(w)
     V = V0 & soft
-    Em = np.zeros(K, dtype=bool)
-    Em[independent(A, np.flatnonzero(E0 & ~V))] = True
-    for _ in range(max_iter):
-        E = np.flatnonzero(Em)
+    E = np.flatnonzero(E0 & ~V)
+    for it in range(max_iter):
         try:
-            u, mu = _equality_step(A, b, w, rho, un, E, V)
+            # the guess's rows, independent (the step's own pivots show it, or independent())
+            u, mu, ok = _equality_step(A, b, w, rho, un, E, V, check=it == 0)
+            if not ok:
+                E = independent(A, E)
+                u, mu, _ = _equality_step(A, b, w, rho, un, E, V)
         except _Singular:
             return None
         r = b - A @ u
-        # the KKT conditions: E's multipliers in [0, w], V rows violated, the others held
-        neg = mu < -tol
-        big = (mu > w[E] + tol) & soft[E]
-        fresh = r > tol
-        fresh[E] = False
-        fresh &= ~V
-        back = V & (r < -tol)
-        if not (neg.any() or big.any() or fresh.any() or back.any()):
+        # the KKT conditions: E's multipliers in [0, w] (w = inf on hard rows), the V rows
+        # violated, every other row held; q > tol flags a V row satisfied or another violated
+        q = np.where(V, -r, r)
+        q[E] = 0.0
+        bad = q > tol
+        over = mu - w[E]  # > tol: a soft row's multiplier beyond its weight (−inf: hard)
+        if not (bad.any() or (len(E) and (mu.min() < -tol or over.max() > tol))):
+            Em = np.zeros(K, dtype=bool)
+            Em[E] = True
             return u, Em, V
-        V = (V & ~back)
+        neg, big = mu < -tol, over > tol
+        back = V & bad
+        V = V & ~back
         V[E[big]] = True
-        new = fresh | back
         kept = E[~neg & ~big]
-        cand = np.flatnonzero(new)[np.argsort(-r[new], kind="stable")]
+        new = np.flatnonzero(bad)  # the violated rows and the V rows now satisfied
+        cand = new[np.argsort(-r[new], kind="stable")]
         chosen = independent(A, np.concatenate([kept, cand]))
-        Em = np.zeros(K, dtype=bool)
-        Em[chosen] = True
         if not (neg.any() or big.any() or back.any()) and len(chosen) == len(kept):
             # every violated row depends on E: swap the most violated one in for the row of E
             # whose multiplier reaches zero first as its own grows (Goldfarb–Idnani's step)
@@ -156,6 +179,7 @@ def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.n
             if not pos.any():
                 return None
             ratio = np.where(pos, mu[~neg & ~big] / np.where(pos, t, 1.0), np.inf)
-            Em[kept[int(np.argmin(ratio))]] = False
-            Em[c] = True
+            out = kept[int(np.argmin(ratio))]
+            chosen = np.append(chosen[chosen != out], c)
+        E = np.unique(chosen)
     return None

@@ -3,7 +3,9 @@
 The same rows, in the same order and with the same identities, as
 :func:`controllers.safety_rows.all_rows` over the row families (:func:`~controllers.safety_rows.
 board_rows`, ``segment_rows``, ``defender_rows``, ``attacker_rows``, ``passcut_rows``), each
-coefficient computed by the same floating-point operations. What does not change between frames
+coefficient equal to rounding (the same formulas, a few rearranged into fewer array operations:
+the cost of a frame is the number of numpy calls, not their size). What does not change between
+frames
 is computed once per team size: the boards' normals and offsets, the segments' data, the layout
 of the squared-distance rows (the goal frames, the defender pairs and the attackers are one block,
 one numpy pass; each row dropped by its family's exact test), the rows' identities (keys), and the
@@ -39,7 +41,7 @@ class _Layout:
     one pass-cut slot per defender. ``cols`` (R, 6) int: defender, second defender (−1 none),
     second defender's column block in ``dense`` (n, a dummy, when none), tag, kind, key (the
     pass-cut slots' tag and key are the frame's); ``thr`` (R,) the exact drop test (a row is kept
-    when ``b > thr``); ``g2``, ``neg_alpha``, ``scale``, ``div`` per squared-distance row;
+    when ``b > thr``); ``g2``, ``coef`` (−α / scale), ``scale``, ``div`` per squared-distance row;
     ``sign2`` (R,) −1 on pair rows, 0 elsewhere (``a2 = sign2 a1``); ``diff_map`` the ±1 matrix
     taking the defenders and attackers stacked to the pair and attacker differences; the
     buffers ``bbuf`` (R,) and ``abuf`` (R, 2) the frame's b and a1 are written into (the boards'
@@ -48,7 +50,7 @@ class _Layout:
     cols: np.ndarray
     thr: np.ndarray
     g2: np.ndarray
-    neg_alpha: float
+    coef: np.ndarray
     scale: np.ndarray
     div: np.ndarray
     sign2: np.ndarray
@@ -127,8 +129,8 @@ class RowBuilder:
         abuf = np.zeros((len(i1), 2))
         abuf[:n * K] = np.tile(self.normals, (n, 1))
         sl = slice(n * K, n * K + npt)
-        got = _Layout(cols, -self.vmax * thr, g2[sl], -self.alpha, scale[sl],
-                      div[sl, None], np.where(i2 >= 0, -1.0, 0.0), diff_map, aj,
+        got = _Layout(cols, -self.vmax * thr, g2[sl], -self.alpha / scale[sl], scale[sl],
+                      div[sl], np.where(i2 >= 0, -1.0, 0.0), diff_map, aj,
                       np.empty(len(i1)), abuf, n * K, n * S, len(di), n * m)
         self._idx[(n, m)] = got
         if len(self._arange) < len(i1):
@@ -158,43 +160,47 @@ class RowBuilder:
             np.subtract(ap, t[..., None] * ab, out=diff[:nS].reshape(n, S, 2))
         np.matmul(L.diff_map, np.concatenate((x, att)) if m else x, out=diff[nS:])
         dist = np.hypot(diff[:, 0], diff[:, 1])
+        bp = b[nK:o]
         if dist.min(initial=np.inf) >= 1e-12:
-            den = L.scale * dist
-            diff /= dist[:, None]
+            # b = −α (d² − gap²) / (scale d) = (d − gap²/d) (−α / scale)
+            np.divide(L.g2, dist, out=bp)
+            np.subtract(dist, bp, out=bp)
+            bp *= L.coef
+            # a1 = e / div (div = √2 on pair rows, 1 on the others), e = diff / d
+            diff /= (dist * L.div)[:, None]
         else:  # a zero vector: the direction (1, 0), the distance floored
             zero = dist == 0.0
             diff /= np.where(zero, 1.0, dist)[:, None]
             diff[zero] = (1.0, 0.0)
-            den = L.scale * np.maximum(dist, 1e-12)
-        bp = b[nK:o]
-        np.multiply(dist, dist, out=bp)
-        bp -= L.g2
-        bp *= L.neg_alpha
-        bp /= den
-        if m:
+            np.multiply(dist, dist, out=bp)
+            bp -= L.g2
+            bp *= -self.alpha
+            bp /= L.scale * np.maximum(dist, 1e-12)
+            diff /= L.div[:, None]
+        if m:  # the attackers' velocity (div = 1 there: a1 = e)
             ea = diff[nS + npd:]
             bp[nS + npd:] += np.add.reduce(ea * vel[L.aj], axis=1)
-        diff /= L.div
         # pass cut: one slot per defender, kept only when the defender has a usable row
         b[o:] = -np.inf
+        npc = 0
         if holder is not None and (target >= 0).any():
-            hx = (float(att[holder, 0]), float(att[holder, 1]))
-            hv = (float(vel[holder, 0]), float(vel[holder, 1]))
+            xl, al, vl = x.tolist(), att.tolist(), vel.tolist()
+            hx, hv = al[holder], vl[holder]
             for di in np.flatnonzero(target >= 0).tolist():
                 ai = int(target[di])
                 ax, ay, bh, usable = cbf.cbf_row_unchecked(
-                    (float(x[di, 0]), float(x[di, 1])), (float(att[ai, 0]), float(att[ai, 1])),
-                    hx, (float(vel[ai, 0]), float(vel[ai, 1])), hv, self.d, self.gamma)
+                    xl[di], al[ai], hx, vl[ai], hv, self.d, self.gamma)
                 if usable:
                     a[o + di] = (ax, ay)
                     b[o + di] = bh
+                    npc += 1
         keep = np.flatnonzero(b > L.thr)
         cols = L.cols[keep]
-        npc = len(keep) - int(np.searchsorted(keep, o))
-        if npc:  # the pass-cut rows' tag (their receiver) and key
+        if npc:  # the pass-cut rows' tag (their receiver) and key (a slot's has tag −1)
             pc = cols[-npc:]
-            pc[:, _TAG] = target[pc[:, _I1]]
-            pc[:, _KEY] = _key(int(Kind.PASSCUT), pc[:, _I1], -1, pc[:, _TAG])
+            tag = target[pc[:, _I1]]
+            pc[:, _TAG] = tag
+            pc[:, _KEY] += tag + 1
         a1 = a[keep]
         a2 = a1 * L.sign2[keep, None]
         k = len(keep)

@@ -142,7 +142,8 @@ def dense_qp(rows: sr.Rows, movers: np.ndarray, weights: np.ndarray, vmax: float
     row's key (:meth:`Rows.keys`; polygon edges ``−1 − (32 i + e)``): their CBF rows (the movers
     are whole components of the defender–defender rows, so no row links a mover to another
     defender), then each mover's polygon edges ``−N·uᵢ ≥ −vmax cos(π/32)`` (hard, ``w = inf``):
-    ``edges[i]`` of the i-th mover, all 32 when ``edges`` is None."""
+    ``edges[i]`` of the i-th mover, all 32 when ``edges`` is None. ``movers``: distinct
+    defender indices in increasing order."""
     m = len(movers)
     ne = len(_NORMALS)
     if edges is None or m == 0:
@@ -158,7 +159,7 @@ def dense_qp(rows: sr.Rows, movers: np.ndarray, weights: np.ndarray, vmax: float
     D = rows.dense
     if D is not None:  # the builder's dense rows: their movers' part
         nt = D.shape[1] // 2
-        if m == nt and np.array_equal(movers, np.arange(nt)):  # all move (the common case)
+        if m == nt and (m == 0 or movers[-1] - movers[0] == m - 1):  # all move (common)
             cbf = D
         else:
             inm = np.zeros(nt, dtype=bool)

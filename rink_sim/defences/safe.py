@@ -52,6 +52,7 @@ class SafeDefence:
             replace(sp, radius=wp.radius, post_radius=wp.goal_post_radius),
             rink.outline, goal_frame_segments(rink))
         self.last_result: SafetyResult | None = None
+        self._false: dict[int, np.ndarray] = {}
 
     @property
     def last_phi(self) -> np.ndarray | None:
@@ -64,13 +65,23 @@ class SafeDefence:
         self.last_result = res
         u = np.array(res.u, dtype=float)
         u.setflags(write=False)
-        failed = np.zeros(len(u), dtype=bool)
+        n = len(u)
         if res.failed:
+            failed = np.zeros(n, dtype=bool)
             failed[res.movers] = True
-        failed.setflags(write=False)
-        cleared = np.zeros(len(u), dtype=bool)
-        cleared.setflags(write=False)
-        return replace(cmd, u=u, qp_failed=failed, clamp_overrode=cleared)
+            failed.setflags(write=False)
+        else:
+            failed = self._none_set(n)
+        return replace(cmd, u=u, qp_failed=failed, clamp_overrode=self._none_set(n))
+
+    def _none_set(self, n: int) -> np.ndarray:
+        """A read-only all-False (n,) mask, shared between frames."""
+        got = self._false.get(n)
+        if got is None:
+            got = np.zeros(n, dtype=bool)
+            got.setflags(write=False)
+            self._false[n] = got
+        return got
 
     def counters(self) -> dict[str, int]:
         """The safety QP's counters for the run's sidecar."""
