@@ -7,11 +7,14 @@ implementations run in the same process, interleaved in rounds, and each step is
 difference [m]. Targets (issue 2): >= 25x faster, centroids within 1 cm, <= 0.4 ms per step.
 
 Run: ``.venv/bin/python benchmarks/bench_controller.py [--rounds 3] [--steps 2000] [--parts]
-[--safety]`` (``--parts`` adds a per-part breakdown of the fast step; ``--safety`` also times the
-step behind the safety QP, :class:`rink_sim.defences.safe.SafeDefence`, against the plain step in
-the same rounds, on the configurations above, where the defence's command is already safe, and on
-a pile-up where the QP must run, warm (the previous frame's active set, as in a run) and cold;
-goal of issue 15: <= 0.5 ms per step).
+[--safety [--baseline DIR]]`` (``--parts`` adds a per-part breakdown of the fast step;
+``--safety`` also times the step behind the safety QP, :class:`rink_sim.defences.safe.
+SafeDefence`, against the plain step in the same rounds, on the configurations above, where the
+defence's command is already safe, and on a pile-up where the QP must run, warm (the previous
+frame's active set, as in a run) and cold; goal of issue 15: <= 0.5 ms per step;
+``--baseline DIR`` adds, in the same interleaved rounds, the step behind the safety filter of
+another checkout DIR, e.g. main's code before a change (``git archive main | tar -x -C DIR``),
+and the largest difference of the two filters' commands).
 The machine is shared: the load average is printed next to the figures.
 """
 
@@ -96,6 +99,9 @@ def main() -> int:
     ap.add_argument("--ref-steps", type=int, default=20, help="reference steps per round")
     ap.add_argument("--safety", action="store_true",
                     help="also time the step behind the safety QP against the plain step")
+    ap.add_argument("--baseline", metavar="DIR", default=None,
+                    help="with --safety: also time the safety filter of the checkout DIR "
+                    "(e.g. main's code) in the same rounds")
     ap.add_argument("--parts", action="store_true",
                     help="also time the density, cells and pairing parts of a fast step alone")
     args = ap.parse_args()
@@ -131,43 +137,77 @@ def main() -> int:
     return 0
 
 
-def _bench_safety(args: argparse.Namespace) -> None:
+def _safe_defences(args: argparse.Namespace) -> dict[str, object]:
+    """The step behind the safety QP of this checkout and, with ``--baseline DIR``, the same
+    step with the safety filter of the checkout DIR (e.g. main's code: ``git worktree add`` or
+    ``git archive main | tar -x -C DIR``), both around this checkout's paper defence."""
     from controllers.params import Params
-    from rink_sim.defences.safe import SafeDefence
+    from rink_sim.defences.safe import SafeDefence, goal_frame_segments
     from rink_sim.sim.defence import PaperDefence
     from rink_sim.sim.rink import Rink, RinkPreset
 
     rink = Rink.from_preset(RinkPreset.PAPER)
-    plain = PaperDefence(rink, Params())
+    out: dict[str, object] = {"plain": PaperDefence(rink, Params())}
     safe = SafeDefence(PaperDefence(rink, Params()), rink, Params())
-    print("\n[safety QP] 5 defenders, 5 attackers, paper rink; goal <= 0.5 ms per step")
-    configs = {**CONFIGS, "corner pile-up (QP runs)": PILEUP}
+    if args.baseline:
+        from baseline_import import load
+
+        base = SafeDefence(PaperDefence(rink, Params()), rink, Params())
+        mod = load(args.baseline, "controllers.safety")
+        f = safe.filter
+        base.filter = mod.SafetyFilter(f.params, f.safety, rink.outline,
+                                       goal_frame_segments(rink))
+        out["baseline"] = base
+    out["safety"] = safe
+    return out
+
+
+def _bench_safety(args: argparse.Namespace) -> None:
     steps = max(50, args.steps // 4)
+    defs = _safe_defences(args)
+    safe = defs["safety"]
+    names = [k for k in defs if k != "plain"]
+    print("\n[safety QP] 5 defenders, 5 attackers, paper rink; goal <= 0.5 ms per step"
+          + (f"; baseline: the safety filter of {args.baseline}" if args.baseline else ""))
+    configs = {**CONFIGS, "corner pile-up (QP runs)": PILEUP}
     for name, state in configs.items():
-        safe.command(state)
-        res = safe.last_result
+        for d in defs.values():
+            d.command(state)  # type: ignore[attr-defined]
+        res = safe.last_result  # type: ignore[attr-defined]
         assert res is not None
-        plain_ms, safe_ms = [], []
-        for _ in range(args.rounds):
-            plain_ms.append(_median_ms(plain.command, state, steps))
-            safe_ms.append(_median_ms(safe.command, state, steps))
-        p, s = statistics.median(plain_ms), statistics.median(safe_ms)
-        moved = float(np.max(np.abs(res.u - plain.command(state).u)))
-        print(f"  {name}: plain {p:.3f} ms/step, with safety {s:.3f} ms/step "
+        ms: dict[str, list[float]] = {k: [] for k in defs}
+        for _ in range(args.rounds):  # interleaved: every variant in every round
+            for k, d in defs.items():
+                ms[k].append(_median_ms(d.command, state, steps))  # type: ignore[attr-defined]
+        med = {k: statistics.median(v) for k, v in ms.items()}
+        p, s = med["plain"], med["safety"]
+        moved = float(np.max(np.abs(res.u - defs["plain"].command(state).u)))  # type: ignore
+        base = (f"baseline {med['baseline']:.3f} ms/step ({med['baseline'] / s:.2f}x this "
+                f"code's), " if "baseline" in med else "")
+        if "baseline" in defs:
+            du = float(np.max(np.abs(defs["baseline"].last_result.u - res.u)))  # type: ignore
+            base += f"|u - baseline's u| {du:.1e} m/s, "
+        print(f"  {name}: plain {p:.3f} ms/step, {base}with safety {s:.3f} ms/step "
               f"(+{s - p:.3f} ms, {s / p:.2f}x); QP solved: {res.solved}, rows "
               f"{'-' if res.rows is None else len(res.rows)}, "
               f"defenders in the QP {len(res.movers)}, largest change of u {moved:.3f} m/s; "
               f"{'meets' if s <= 0.5 else 'misses'} the 0.5 ms goal")
-    cold_ms, warm = [], safe.filter._warm
+    cold: dict[str, list[float]] = {k: [] for k in names}
     for _ in range(args.rounds):  # the pile-up with no active set to start from (first frame)
-        cold_ms.append(_median_ms(lambda s: (setattr(safe.filter, "_warm", (warm[0][:0],
-                                                                           warm[1][:0])),
-                                             safe.command(s)), PILEUP, steps))
-    print(f"  corner pile-up, cold (no previous frame's active set): with safety "
-          f"{statistics.median(cold_ms):.3f} ms/step")
-    st = safe.filter.stats
-    print(f"  solves {st.solves} of {st.frames} frames, failures {st.failures}, by the "
-          f"warm-started active-set solve {st.active_set}, by piqp {st.solves - st.active_set}")
+        for k in names:
+            d = defs[k]
+            warm = d.filter._warm  # type: ignore[attr-defined]
+            cold[k].append(_median_ms(lambda s, d=d, warm=warm: (
+                setattr(d.filter, "_warm", (warm[0][:0], warm[1][:0])), d.command(s)),
+                PILEUP, steps))
+    print("  corner pile-up, cold (no previous frame's active set): " + ", ".join(
+        f"{'with safety' if k == 'safety' else k} {statistics.median(v):.3f} ms/step"
+        for k, v in cold.items()))
+    for k in names:
+        st = defs[k].filter.stats  # type: ignore[attr-defined]
+        print(f"  {k}: solves {st.solves} of {st.frames} frames, failures {st.failures}, by "
+              f"the warm-started active-set solve {st.active_set}, by piqp "
+              f"{st.solves - st.active_set}")
 
 
 if __name__ == "__main__":

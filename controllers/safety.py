@@ -315,13 +315,18 @@ class SafetyFilter:
             bad = slack > self.safety.tol
         if fast is None:
             fast = np.hypot(un[:, 0], un[:, 1]) > self.params.vmax * (1.0 + 1e-12)
-        hit = np.zeros(n + 1, dtype=bool)  # the last entry takes the rows' i2 = −1
-        hit[rows.i1[bad]] = True
-        hit[rows.i2[bad]] = True
-        hit[:n] |= fast
-        if hit[:n].all():  # every defender holds a violated row: all of them move
+        if rows.dense is not None and rows.dense.shape[1] == 2 * n:
+            # a defender is in a row iff its two columns are not both zero (unit coefficients)
+            hit = rows.dense[bad].any(axis=0).reshape(n, 2).any(axis=1)
+        else:
+            hit = np.zeros(n + 1, dtype=bool)  # the last entry takes the rows' i2 = −1
+            hit[rows.i1[bad]] = True
+            hit[rows.i2[bad]] = True
+            hit = hit[:n]
+        hit |= fast
+        if hit.all():  # every defender holds a violated row: all of them move
             return np.arange(n, dtype=np.intp)
-        seeds = np.flatnonzero(hit[:n]).tolist()
+        seeds = np.flatnonzero(hit).tolist()
         two = rows.i2 >= 0
         parent = list(range(n))
 

@@ -90,6 +90,8 @@ class RowBuilder:
             self.seg_p = segments[:, 0]
             self.seg_ab = segments[:, 1] - segments[:, 0]
             self.seg_n2 = np.einsum("sj,sj->s", self.seg_ab, self.seg_ab)
+            self.seg_tmap = np.ascontiguousarray((self.seg_ab / self.seg_n2[:, None]).T)
+            self.seg_toff = np.einsum("sj,sj->s", self.seg_p, self.seg_ab) / self.seg_n2
         self._idx: dict[tuple[int, int], _Layout] = {}
         self._arange = np.arange(0)
 
@@ -151,13 +153,13 @@ class RowBuilder:
         # every squared-distance row at once: goal frames, defender pairs, attackers
         o = nK + nS + npd + na
         diff = a[nK:o]
-        if S:
-            p, ab = self.seg_p, self.seg_ab
-            ap = x[:, None, :] - p[None, :, :]
-            t = np.einsum("nsj,sj->ns", ap, ab) / self.seg_n2
+        if S:  # the nearest point p + t (q − p), t = (x − p)·(q − p) / |q − p|² clipped
+            t = x @ self.seg_tmap
+            t -= self.seg_toff
             np.maximum(t, 0.0, out=t)
             np.minimum(t, 1.0, out=t)
-            np.subtract(ap, t[..., None] * ab, out=diff[:nS].reshape(n, S, 2))
+            np.subtract(x[:, None, :] - self.seg_p, t[..., None] * self.seg_ab,
+                        out=diff[:nS].reshape(n, S, 2))
         np.matmul(L.diff_map, np.concatenate((x, att)) if m else x, out=diff[nS:])
         dist = np.hypot(diff[:, 0], diff[:, 1])
         bp = b[nK:o]
@@ -178,8 +180,8 @@ class RowBuilder:
             bp /= L.scale * np.maximum(dist, 1e-12)
             diff /= L.div[:, None]
         if m:  # the attackers' velocity (div = 1 there: a1 = e)
-            ea = diff[nS + npd:]
-            bp[nS + npd:] += np.add.reduce(ea * vel[L.aj], axis=1)
+            ev = diff[nS + npd:] * vel[L.aj]
+            bp[nS + npd:] += ev[:, 0] + ev[:, 1]
         # pass cut: one slot per defender, kept only when the defender has a usable row
         b[o:] = -np.inf
         npc = 0
