@@ -1,20 +1,25 @@
 """The safety QP's active-set solve (:mod:`controllers.safety_solve` has the QP and its KKT
-conditions): the primal–dual iteration that certifies its own answer, on LAPACK's small dense
-routines called directly.
+conditions): the primal–dual iteration that certifies its own answer, on LAPACK called directly.
 
 The matrices here are tiny (p ≤ 20 variables, a few active rows), so the cost of a solve is the
-calls, not the arithmetic: ``numpy.linalg.solve`` and ``cholesky`` spend 8–13 µs each on argument
-checks and error-state handling around a sub-microsecond factorisation, where scipy's LAPACK
-wrappers (``dpotrf``, ``dpotrs``, ``dposv``) take 1–2 µs. The maths is the same: the equality
-problem of a guess (E rows at ``r = 0``, V soft rows violated) is
+number of calls, not the arithmetic: ``numpy.linalg.solve`` spends 8–13 µs on argument checks and
+error-state handling around a sub-microsecond factorisation, where scipy's LAPACK wrapper takes
+1–3 µs; and after the defence's own step (a 300 × 300 grid) every distinct BLAS or LAPACK
+routine starts cold. The equality problem of a guess (E rows at ``r = 0``, V soft rows violated)
 
-    min ½ uᵀ H u − gᵀ u  s.t.  A_E u = b_E,   H = I + ρ A_Vᵀ A_V,  g = u_nom + A_Vᵀ (w_V + ρ b_V)
+    min ½‖u − u_nom‖² + Σ_V (w_k s_k + ½ ρ s_k²)  s.t.  A_E u = b_E,  s_V = b_V − A_V u
 
-solved by its range-space form: ``X = H⁻¹ [A_Eᵀ g]`` (one Cholesky of H, one solve with
-|E| + 1 right-hand sides), ``(A_E X_A) μ = b_E − A_E X_g`` (a Cholesky of the |E| × |E| Schur
-complement, symmetric positive definite because the rows of E are independent) and
-``u = X_g + X_A μ``. A Cholesky that fails (a Schur complement singular to working precision)
-falls back to LU; one that fails too ends the solve (None: the caller's piqp path).
+is therefore solved as one linear system, by one LU factorisation (``dgesv``), in the unknowns
+u, the multipliers μ of E and λ_V = w_V + ρ s_V of V:
+
+    u − A_Eᵀ μ − A_Vᵀ λ_V = u_nom,    A_E u = b_E,    A_V u + λ_V / ρ = b_V + w_V / ρ
+
+(eliminating λ_V gives ``(I + ρ A_Vᵀ A_V) u = u_nom + A_Vᵀ (w_V + ρ b_V) + A_Eᵀ μ``, the
+stationarity of the QP's KKT conditions). It is regular exactly when the rows of E are
+independent; a guess taken from the previous frame is used as it is unless its system is
+singular to working precision (then cut by :func:`independent` first, as every later guess is).
+A converged point is certified by the KKT conditions, its multipliers bounded by the weights, so
+the LU's backward error bounds the stationarity error whatever the conditioning of E.
 """
 
 from __future__ import annotations
@@ -25,24 +30,11 @@ import numpy as np
 from scipy.linalg import lapack
 
 _dpotrf = lapack.dpotrf
-_dpotrs = lapack.dpotrs
-_dposv = lapack.dposv
 _dgesv = lapack.dgesv
 
 
 class _Singular(Exception):
     """A factorisation found its matrix singular to working precision."""
-
-
-def _spd_solve(M: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """``M⁻¹ rhs`` for a symmetric positive definite M (Cholesky; LU when that fails)."""
-    _, x, info = _dposv(M, rhs)
-    if info == 0:
-        return x
-    _, _, x, info = _dgesv(M, rhs)
-    if info != 0:
-        raise _Singular
-    return x
 
 
 def independent(A: np.ndarray, order: np.ndarray, tol: float = 1e-8) -> np.ndarray:
@@ -78,52 +70,36 @@ def independent(A: np.ndarray, order: np.ndarray, tol: float = 1e-8) -> np.ndarr
     return np.array(kept, dtype=np.intp)
 
 
-def _schur_solve(AE: np.ndarray, S: np.ndarray, rhs: np.ndarray, check: bool
-                 ) -> tuple[np.ndarray, bool]:
-    """μ = S⁻¹ rhs for the Schur complement ``S = A_E H⁻¹ A_Eᵀ`` and, with ``check``, whether
-    its Cholesky pivots show E as independent as :func:`independent`'s shortcut asks (False:
-    not shown, μ then unusable). Sound: pivot k of S is row k's distance to the span of the
-    rows before it in the metric of H⁻¹ ⪯ I, at most its Euclidean distance, the pivot of the
-    Gram matrix that :func:`independent` tests; and the threshold here, with the Frobenius
-    norm of A_E, is at least the one there."""
-    if not check:
-        return _spd_solve(S, rhs), True
-    c, info = _dpotrf(S, lower=1)
-    if info != 0 or not float(np.diagonal(c).min()) > 1e-4 * math.sqrt(max(
-            1.0, float(np.vdot(AE, AE)))):
-        return rhs, False
-    return _dpotrs(c, rhs, lower=1)[0], True
-
-
 def _equality_step(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
                    E: np.ndarray, V: np.ndarray, check: bool = False
                    ) -> tuple[np.ndarray, np.ndarray, bool]:
     """u and the multipliers μ of the rows E of the module docstring's equality problem, and
-    (with ``check``) whether E is shown independent (:func:`_schur_solve`; False: u, μ
-    unusable)."""
+    (with ``check``) whether its system could be solved (False: singular to working precision,
+    u and μ unusable; without ``check`` a singular system raises :class:`_Singular`)."""
     p = len(un)
-    if V.any():
-        AV = A[V]
-        H = AV.T @ AV
-        if rho != 1.0:
-            H *= rho
-        H.flat[::p + 1] += 1.0
-        g = un + AV.T @ (w[V] + rho * b[V])
-        L, info = _dpotrf(H, lower=1)
-        if info != 0:
-            raise _Singular
-        if len(E) == 0:
-            return _dpotrs(L, g, lower=1)[0], np.zeros(0), True
-        AE = A[E]
-        XA = _dpotrs(L, AE.T, lower=1)[0]
-        xg = _dpotrs(L, g, lower=1)[0]
-        mu, ok = _schur_solve(AE, AE @ XA, b[E] - AE @ xg, check)
-        return xg + XA @ mu, mu, ok
-    if len(E) == 0:
+    Vi = np.flatnonzero(V)
+    e, v = len(E), len(Vi)
+    if e + v == 0:
         return un.copy(), np.zeros(0), True
-    AE = A[E]  # H = I: the same steps without the factorisation of H
-    mu, ok = _schur_solve(AE, AE @ AE.T, b[E] - AE @ un, check)
-    return un + AE.T @ mu, mu, ok
+    N = p + e + v
+    M = np.zeros((N, N))
+    M.flat[:p * (N + 1):N + 1] = 1.0
+    EV = np.concatenate((E, Vi)) if v else E
+    B = A[EV]
+    M[p:, :p] = B
+    np.negative(B.T, out=M[:p, p:])
+    rhs = np.empty(N)
+    rhs[:p] = un
+    rhs[p:] = b[EV]
+    if v:
+        M.flat[(p + e) * (N + 1)::N + 1] = 1.0 / rho
+        rhs[p + e:] += w[Vi] / rho
+    _, _, z, info = _dgesv(M, rhs)
+    if info != 0:
+        if check:
+            return un, np.zeros(e), False
+        raise _Singular
+    return z[:p], z[p:p + e], True
 
 
 def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
@@ -154,8 +130,8 @@ def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.n
         r = b - A @ u
         # the KKT conditions: E's multipliers in [0, w] (w = inf on hard rows), the V rows
         # violated, every other row held; q > tol flags a V row satisfied or another violated
-        q = np.where(V, -r, r)
-        q[E] = 0.0
+        r[E] = 0.0  # (held by construction; r of E is not read again)
+        q = np.where(V, -r, r) if V.any() else r
         bad = q > tol
         over = mu - w[E]  # > tol: a soft row's multiplier beyond its weight (−inf: hard)
         if not (bad.any() or (len(E) and (mu.min() < -tol or over.max() > tol))):

@@ -64,6 +64,27 @@ def test_builder_makes_the_family_rows(seed, n, m, spread):
         assert np.array_equal(getattr(got, name), getattr(want, name)), name
     for name in ("a1", "a2", "b"):
         np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0, atol=1e-12)
+    # the dense rows: a1 in defender i1's two columns, a2 in i2's, zero elsewhere (scattered by
+    # hand here), and the stored keys are Rows.keys()' formula
+    D = np.zeros((len(got), 2 * n))
+    for r in range(len(got)):
+        D[r, 2 * got.i1[r]:2 * got.i1[r] + 2] += got.a1[r]
+        if got.i2[r] >= 0:
+            D[r, 2 * got.i2[r]:2 * got.i2[r] + 2] += got.a2[r]
+    assert got.dense is not None
+    np.testing.assert_array_equal(got.dense, D)
+    plain = sr.Rows(got.i1, got.i2, got.a1, got.a2, got.b, got.kind, got.tag)
+    assert np.array_equal(got.keys(), plain.keys())
+    u = np.random.default_rng(seed).normal(0.0, 2.0, (n, 2))
+    np.testing.assert_allclose(got.lhs(u), plain.lhs(u), rtol=0, atol=1e-9)
+    groups = [np.arange(n)]  # the QP's movers are whole groups of the pair rows
+    if n > 2 and not (got.i2 >= 0).any():
+        groups.append(np.array([0, n - 1]))
+    for movers in groups:
+        for dense, scattered in zip(ss.dense_qp(got, movers, f.safety.weights(), 3.0),
+                                    ss.dense_qp(plain, movers, f.safety.weights(), 3.0),
+                                    strict=True):
+            np.testing.assert_array_equal(dense, scattered)
 
 
 def test_builder_without_segments_or_attackers():
