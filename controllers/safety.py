@@ -187,6 +187,7 @@ class SafetyFilter:
         self._weights = self.safety.weights()
         self._after_qp = False
         self._warm: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+        self._qp_buffers: dict[int, tuple[np.ndarray, ...]] = {}
         self._offsets = np.einsum("kj,kj->k", self.vertices, self.normals)
         sp_ = self.safety
         self._seg_clear = sp_.radius + sp_.post_radius + sp_.margin_boards
@@ -315,9 +316,13 @@ class SafetyFilter:
             bad = slack > self.safety.tol
         if fast is None:
             fast = np.hypot(un[:, 0], un[:, 1]) > self.params.vmax * (1.0 + 1e-12)
-        if rows.dense is not None and rows.dense.shape[1] == 2 * n:
-            # a defender is in a row iff its two columns are not both zero (unit coefficients)
-            hit = rows.dense[bad].any(axis=0).reshape(n, 2).any(axis=1)
+        if rows.bits is not None and n < 63:  # the violated rows' defenders, as one bit mask
+            held = int(np.bitwise_or.reduce(rows.bits[bad]))
+            if fast.any():
+                held |= sum(1 << i for i in np.flatnonzero(fast).tolist())
+            if held == (1 << n) - 1:  # every defender holds a violated row: all of them move
+                return np.arange(n, dtype=np.intp)
+            hit = np.array([(held >> i) & 1 for i in range(n)], dtype=bool)
         else:
             hit = np.zeros(n + 1, dtype=bool)  # the last entry takes the rows' i2 = −1
             hit[rows.i1[bad]] = True
@@ -350,7 +355,11 @@ class SafetyFilter:
         ``SafetyParams.solver`` with the speed polygon's edges added as they are needed
         (constraint generation: a solution of the QP with a subset of edges that satisfies all 32
         is the solution of the full QP). Returns u of the movers, None when the solver failed."""
-        A, b, w, keys = self.dense(rows, movers)
+        n = len(un)
+        if rows.dense is not None and len(movers) == n and rows.dense.shape[1] == 2 * n:
+            A, b, w, keys = self._dense_all(rows, n)
+        else:
+            A, b, w, keys = self.dense(rows, movers)
         u0 = un[movers].ravel()
         rho = self.safety.slack_quadratic
         E0, V0 = ss.member(keys, self._warm[0]), ss.member(keys, self._warm[1])
@@ -374,6 +383,30 @@ class SafetyFilter:
                 at, V = got[1], got[2]
             self._warm = (keys[at], keys[V])
         return z
+
+    def _dense_all(self, rows: sr.Rows, n: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`dense` when every defender moves, the polygon edges first: written into
+        buffers kept per team size whose polygon part is filled once (valid until the next
+        frame; the same rows as :meth:`dense`, in another order)."""
+        k = len(rows)
+        P = len(_NORMALS) * n
+        got = self._qp_buffers.get(n)
+        if got is None or len(got[1]) < P + k:
+            pb, pw, pk, poly = ss._polygon_rows(n, np.arange(n), self.params.vmax)
+            size = P + max(k, 2 * len(got[1]) - P if got is not None else 256)
+            bufs: tuple[np.ndarray, ...] = (np.zeros((size, 2 * n)), np.zeros(size),
+                                            np.zeros(size), np.zeros(size, dtype=np.int64))
+            for buf, part in zip(bufs, (poly, pb, pw, pk), strict=True):
+                buf[:P] = part
+            got = bufs
+            self._qp_buffers[n] = got
+        A, b, w, keys = (arr[:P + k] for arr in got)
+        A[P:] = rows.dense
+        b[P:] = rows.b
+        np.take(self._weights, rows.kind, out=w[P:])
+        keys[P:] = rows.keys()
+        return A, b, w, keys
 
     def _generated(self, un: np.ndarray, rows: sr.Rows, movers: np.ndarray
                    ) -> np.ndarray | None:

@@ -31,17 +31,18 @@ def _key(kind: np.ndarray | int, i1: np.ndarray, i2: np.ndarray | int,
 
 
 # the integer columns of a layout's candidate rows
-_I1, _I2, _I2D, _TAG, _KIND, _KEY = range(6)
+_I1, _I2, _I2D, _TAG, _KIND, _KEY, _BITS = range(7)
 
 
 @dataclass(frozen=True, eq=False)
 class _Layout:
     """Every candidate row of n defenders and m attackers, in the rows' order: the boards
     (n × K, defender-major), the segments (n × S), the defender pairs, the attackers (n × m),
-    one pass-cut slot per defender. ``cols`` (R, 6) int: defender, second defender (−1 none),
+    one pass-cut slot per defender. ``cols`` (R, 7) int: defender, second defender (−1 none),
     second defender's column block in ``dense`` (n, a dummy, when none), tag, kind, key (the
-    pass-cut slots' tag and key are the frame's); ``thr`` (R,) the exact drop test (a row is kept
-    when ``b > thr``); ``g2``, ``coef`` (−α / scale), ``scale``, ``div`` per squared-distance row;
+    pass-cut slots' tag and key are the frame's), the bit mask of the row's defenders; ``thr``
+    (R,) the exact drop test (a row is kept when ``b > thr``); ``g2``, ``coef`` (−α / scale),
+    ``scale``, ``div`` per squared-distance row;
     ``sign2`` (R,) −1 on pair rows, 0 elsewhere (``a2 = sign2 a1``); ``diff_map`` the ±1 matrix
     taking the defenders and attackers stacked to the pair and attacker differences; the
     buffers ``bbuf`` (R,) and ``abuf`` (R, 2) the frame's b and a1 are written into (the boards'
@@ -120,8 +121,9 @@ class RowBuilder:
             [blk[c] ** 2 if c == 4 else blk[c] for blk in blocks], dtype=float), size)
             for c in range(3, 8))
         kind = kind.astype(np.intp)
+        bits = np.left_shift(1, i1) | np.where(i2 >= 0, np.left_shift(1, np.maximum(i2, 0)), 0)
         cols = np.column_stack([i1, i2, np.where(i2 >= 0, i2, n), tag, kind,
-                                _key(kind, i1, i2, tag)])
+                                _key(kind, i1, i2, tag), bits]).astype(np.int64)
         npt = n * S + len(di) + n * m
         pts = slice(n * K + n * S, n * K + npt)
         diff_map = np.zeros((npt - n * S, n + m))
@@ -212,4 +214,5 @@ class RowBuilder:
         D[rk, cols[:, _I1]] = a1
         D[rk, cols[:, _I2D]] = a2
         return Rows(cols[:, _I1], cols[:, _I2], a1, a2, b[keep], cols[:, _KIND],
-                    cols[:, _TAG], D[:, :n].reshape(k, 2 * n), cols[:, _KEY])
+                    cols[:, _TAG], D[:, :n].reshape(k, 2 * n), cols[:, _KEY],
+                    cols[:, _BITS] if n < 63 else None)

@@ -55,7 +55,8 @@ class Rows:
     ``a1``, ``a2`` (k, 2), ``b`` (k,), ``kind`` (k,) :class:`Kind` values, ``tag`` (k,) what the
     row is about besides its defenders (the board edge, the segment, the attacker; −1 none);
     ``dense`` optionally the same rows as a (k, 2n) matrix over the stacked command of n
-    defenders and ``key`` the rows' keys (:meth:`keys`), both optional
+    defenders, ``key`` the rows' keys (:meth:`keys`) and ``bits`` each row's defenders as the
+    bit mask ``2^i1 | 2^i2``, all optional
     (:class:`controllers.safety_builder.RowBuilder` fills them: ``lhs`` is then one matrix
     product)."""
 
@@ -68,6 +69,7 @@ class Rows:
     tag: np.ndarray
     dense: np.ndarray | None = None
     key: np.ndarray | None = None
+    bits: np.ndarray | None = None
 
     def keys(self) -> np.ndarray:
         """(k,) int64 identity of each row (kind, defenders, tag), the same for the same
