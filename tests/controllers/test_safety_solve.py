@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from controllers import safety_solve as ss
@@ -87,9 +87,13 @@ def random_problem(seed: int, p: int, k: int):
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), p=st.integers(1, 6), k=st.integers(1, 12),
        warm=st.integers(0, 2))
+@example(seed=856, p=4, k=11, warm=1)  # piqp's point off by 7e-5 (KKT residual 3e-4)
 def test_active_set_meets_kkt_and_agrees_with_piqp(seed, p, k, warm):
     """Whenever the active-set solve returns (from no guess, the right guess or a random one),
-    its point meets the KKT conditions, and piqp's own API finds the same point."""
+    its point meets the KKT conditions, and piqp's own API finds the same point wherever piqp
+    reached its usual accuracy (KKT residual < 1e-4; an interior point with eps 1e-9 does not
+    always: seed 856, where the active set's point has a residual of 1e-14, the reason the
+    filter polishes piqp's point)."""
     A, b, w, un = random_problem(seed, p, k)
     ref = ss.solve_piqp(A, b, w, 1.0, un)
     if ref is None:  # hard rows infeasible together: no optimum to compare
@@ -106,8 +110,8 @@ def test_active_set_meets_kkt_and_agrees_with_piqp(seed, p, k, warm):
         u = got[0]
         assert kkt_holds(A, b, w, 1.0, un, u)
         assert ss.kkt_residual(A, b, w, 1.0, un, u) < 1e-7
-        np.testing.assert_allclose(u, ref, atol=1e-5)
-    assert ss.kkt_residual(A, b, w, 1.0, un, ref, at_tol=1e-5) < 1e-4  # piqp's accuracy
+        if ss.kkt_residual(A, b, w, 1.0, un, ref, at_tol=1e-5) < 1e-4:  # piqp's usual accuracy
+            np.testing.assert_allclose(u, ref, atol=1e-5)
 
 
 def test_slack_form_is_the_qp():
