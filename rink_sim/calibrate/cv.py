@@ -6,7 +6,8 @@ windows (:mod:`~rink_sim.calibrate.windows`). The fixed defences (paper, static,
 nothing. Score: the matched distance pooled over the held-out frames with >= 1 real killer seen
 (frame-weighted); "total" pools every game. The calibrated defence runs as ``run --defence
 calibrated`` does: its physics defaults (vmax 7 m/s, a_max 4.4 m/s²) behind the safety QP; the
-others with the default physics (vmax 3 m/s).
+others with the default physics (vmax 3 m/s). :func:`placed_cv` is the quick part of it: the
+formation model's own held-out error (its slots placed), without any rollout.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from rink_sim.sim.scene import Scene
 
 FIXED = ("paper", "static", "shadow")
 BINS = ((0.0, 1.0), (1.0, 3.0), (3.0, 6.0), (6.0, 10.0), (10.0, float("inf")))
+PLACED = "calibrated slots, placed"
 FitFn = Callable[[Sequence[Scene], int, Engine | None], FormationModel]
 
 
@@ -162,8 +164,32 @@ def cross_validate(scenes: Sequence[Scene], budget: int = 4, engine: Engine | No
         for w in wins[g]:  # the same model without the safety QP (its cost, measured)
             res.add("calibrated, no QP", g, rollout(w, defence_factory(model), world=wp), w.fps)
         for w in wins[g]:  # its slots placed directly: the model's own error, no dynamics
-            res.add("calibrated slots, placed", g, placed(model, w), w.fps)
+            res.add(PLACED, g, placed(model, w), w.fps)
         log(f"fold {g}: calibrated {res.mean('calibrated', [g]):.3f} m (policy {model.policy})")
+    return res
+
+
+def placed_cv(scenes: Sequence[Scene], inputs: dict[str, float] | None = None,
+              lam: float | None = None, log: Callable[[str], None] = lambda s: None
+              ) -> CvResult:
+    """The quick leave-one-game-out of the formation model alone (``calibrate --cv placed``):
+    per fold the model is fitted on the other games (its ridge weight by the inner CV on them,
+    unless ``lam``) and its slots are placed on the held-out game's in-zone windows
+    (:func:`~rink_sim.calibrate.fit.placed`). The row equals :func:`cross_validate`'s
+    "calibrated slots, placed" (the gains play no part in it); no rollouts, so it takes about a
+    minute on the shared games instead of many."""
+    games = sorted({game_of(s) for s in scenes})
+    if len(games) < 2:
+        raise ValueError(f"calibrate --cv placed: the scenes hold {len(games)} game(s); "
+                         "need >= 2")
+    res = CvResult(games)
+    for g in games:
+        model = fit_model([s for s in scenes if game_of(s) != g], lam, inputs=inputs)
+        res.models[g] = model.to_dict()
+        for w in windows_of([s for s in scenes if game_of(s) == g]):
+            res.add(PLACED, g, placed(model, w), w.fps)
+        log(f"fold {g}: slots placed {res.mean(PLACED, [g]):.3f} m "
+            f"(ridge weight {model.info['lam']:g})")
     return res
 
 

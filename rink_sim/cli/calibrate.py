@@ -24,12 +24,15 @@ def add_calibrate_parser(sub: Any) -> None:
         "MODEL.json). --cv game prints the leave-one-game-out table of every defence (held-out "
         "games only) and, per power play, where the real killers deviated most from the "
         "calibrated defence; it writes MODEL.cv.png and MODEL.cv.deviation.csv (per power play "
-        "and killer).",
+        "and killer). --cv placed is the quick check of the formation model alone: per fold, "
+        "its slots placed directly on the held-out game (no dynamics, no rollouts; about a "
+        "minute), then the final fit.",
     )
     sp.add_argument("--scenes", nargs="+", type=Path, required=True, metavar="DIR|FILE",
                     help="imported scene JSON files, or folders of them")
-    sp.add_argument("--cv", choices=["game"], default=None,
-                    help="leave-one-game-out cross-validation before the final fit")
+    sp.add_argument("--cv", choices=["game", "placed"], default=None,
+                    help="leave-one-game-out cross-validation before the final fit: game = "
+                    "every defence in closed loop; placed = the model's slots alone, placed")
     sp.add_argument("--budget", type=int, default=4, metavar="N",
                     help="candidate gain settings scored by rollouts (default 4; 1 = no tuning)")
     sp.add_argument("--scheduler", default=None, metavar="ADDR",
@@ -59,7 +62,7 @@ def _scene_files(items: list[Path]) -> list[Path]:
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from rink_sim import atomic
-    from rink_sim.calibrate.cv import cross_validate, cv_chart, fit_fold
+    from rink_sim.calibrate.cv import cross_validate, cv_chart, fit_fold, game_of, placed_cv
     from rink_sim.dist.engine import Engine
     from rink_sim.sim.scene import load_scene
 
@@ -73,7 +76,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     # neither an input scene nor another output
     files = _scene_files(args.scenes)
     outputs: list[Named] = [("--out", args.out)]
-    if args.cv:
+    if args.cv == "game":
         outputs += [("--out chart", args.out.with_suffix(".cv.png")),
                     ("--out deviation table", args.out.with_suffix(".cv.deviation.csv"))]
     check_outputs([("the input scene", f) for f in files], outputs)
@@ -82,13 +85,22 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if bad:
         raise ConfigError(f"--scenes: {bad[0]!r} has no real defenders; allowed: imported "
                           "power plays (import-bdc)")
+    games = sorted({game_of(s) for s in scenes})
+    if args.cv and len(games) < 2:
+        raise ConfigError(f"--cv {args.cv}: the scenes hold {len(games)} game(s) ({games[0]!r}); "
+                          "need >= 2 (imported power plays are named <game>-p<period>-pp<n>)")
     engine = Engine(scheduler=args.scheduler) if args.scheduler else Engine(workers=1)
     t0 = time.perf_counter()
 
     def log(msg: str) -> None:
         print(f"[{time.perf_counter() - t0:6.0f} s] {msg}", file=sys.stderr, flush=True)
 
-    if args.cv:
+    if args.cv == "placed":
+        res = placed_cv(scenes, inputs, log=log)
+        print("held-out mean matched distance [m] of the model's slots placed directly "
+              "(leave-one-game-out, in-zone windows, no dynamics)")
+        print(res.table())
+    elif args.cv:
         res = cross_validate(scenes, args.budget, engine, fit=fit, log=log)
         print("held-out mean matched distance [m] (leave-one-game-out, in-zone windows)")
         print(res.table())

@@ -220,3 +220,39 @@ def test_calibrate_never_writes_its_model_over_an_input_scene(tmp_path, capsys):
     assert main(["calibrate", "--scenes", str(scene), "-o", str(scene)]) == 2
     assert "same file as the input scene" in capsys.readouterr().err
     assert scene.read_bytes() == before
+
+
+def test_placed_cv_is_the_cv_placed_row_and_never_fits_on_the_held_out_game(monkeypatch):
+    scenes = [real_scene(f"{g}-p1-pp{i}", shift=i + 3 * j)
+              for j, g in enumerate(("ga", "gb", "gc")) for i in (1, 2)]
+    full = cvmod.cross_validate(scenes, budget=1, fixed=(), fitted_baselines=False)
+    seen: list[set[str]] = []
+
+    def spy(train, *a, **k):
+        seen.append({cvmod.game_of(s) for s in train})
+        return fit_model(train, *a, **k)
+
+    monkeypatch.setattr(cvmod, "fit_model", spy)
+    quick = cvmod.placed_cv(scenes)
+    assert [sorted(s) for s in seen] == [["gb", "gc"], ["ga", "gc"], ["ga", "gb"]]
+    assert set(quick.sums) == {cvmod.PLACED}
+    assert quick.sums[cvmod.PLACED] == full.sums[cvmod.PLACED]
+    assert all(np.isfinite(quick.mean(cvmod.PLACED, [g])) for g in quick.games)
+    with pytest.raises(ValueError, match="1 game"):
+        cvmod.placed_cv(scenes[:2])
+
+
+def test_calibrate_cv_placed_prints_the_folds_and_writes_the_model(tmp_path, capsys):
+    from rink_sim.cli.main import main
+
+    files = [str(save_scene(real_scene(f"{g}-p1-pp1", shift=s), tmp_path / f"{g}.json"))
+             for g, s in (("ga", 0.0), ("gb", 1.0), ("gc", 2.0))]
+    out = tmp_path / "m.json"
+    assert main(["calibrate", "--scenes", *files, "--cv", "placed", "--budget", "1",
+                 "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| calibrated slots, placed |" in text and "| ga | gb | gc | total |" in text
+    assert load_model(out).info["scenes"] == ["ga-p1-pp1", "gb-p1-pp1", "gc-p1-pp1"]
+    assert not out.with_suffix(".cv.png").exists()
+    assert main(["calibrate", "--scenes", files[0], "--cv", "placed", "-o", str(out)]) == 2
+    assert "--cv placed: the scenes hold 1 game(s) ('ga'); need >= 2" in capsys.readouterr().err
