@@ -35,7 +35,8 @@ def add_stress_parser(sub: Any) -> argparse.ArgumentParser:
             "reversals, crowds up to 10 v 10, players leaving view, no puck holder, a holder on "
             "the goal point) and run each through the real world and controller, checking after "
             "every physics step: bodies on the ice, no sustained deep overlap, no NaN/inf, "
-            "defender speed and every command <= 3 m/s, QP failures handled. Every seed runs "
+            "defender speed and every command within the defence's limit (the paper's 3 m/s), QP "
+            "failures handled. Every seed runs "
             "twice and must give a bit-identical result. Prints a summary table per scenario "
             "kind; exit status 0 when every check held, 1 on any violation (each listed with "
             "the seed that reproduces it: --seed-start S --seeds 1), 2 on bad options."
@@ -60,6 +61,12 @@ def add_stress_parser(sub: Any) -> argparse.ArgumentParser:
     sp.add_argument("--safety", action="store_true",
                     help="also run every seed with the safety QP (one collision-aware QP over "
                          "all defenders) and print contacts without and with it side by side")
+    from rink_sim.defences import defence_names
+
+    sp.add_argument("--defence", choices=defence_names(), default="paper",
+                    help="the defence under test (default paper); its own physics and safety-QP "
+                         "settings apply, e.g. calibrated: vmax 7 m/s, a_max 4.4 m/s², the QP's "
+                         "alpha 2")
     sp.add_argument("--skater", choices=["auto", "disc", "skater"], default="auto",
                     help="the defenders' physics: disc (the paper's), skater (heading, strides, "
                     "edges, stop; docs/skating.md) or auto (default: the disc for the paper's "
@@ -76,7 +83,7 @@ def cmd_stress(args: argparse.Namespace) -> int:
     config = StressConfig(seeds=args.seeds, players=args.players, seed_start=args.seed_start,
                           duration=args.duration, jobs=min(jobs, 2 * args.seeds),
                           scheduler=args.scheduler,
-                          safety=args.safety, skater=args.skater)
+                          safety=args.safety, skater=args.skater, defence=args.defence)
     tty = sys.stderr.isatty()
 
     def progress(done: int, total: int) -> None:

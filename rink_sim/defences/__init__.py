@@ -121,13 +121,29 @@ def make_defence(spec: str | DefenceSpec | Defence | None, scene: Scene, params:
     except TypeError as e:
         raise ConfigError(f"--defence {spec.name}: bad options {dict(spec.options)}: {e}") from e
     if spec.safety if spec.safety is not None else entry.safety:
-        from rink_sim.defences.safe import SafeDefence
-
-        # a defence with its own physics speed (calibrated) is limited by it, not by the
-        # paper's Params.vmax
-        qp = replace(params, vmax=wp.vmax) if "vmax" in entry.world_defaults else params
-        return SafeDefence(built, scene.rink, qp, wp, defence_safety(spec.name))
+        return behind_safety(spec.name, built, scene, params, wp)
     return built
+
+
+def command_limit(name: str, params: Params, world_params: WorldParams) -> float:
+    """The speed [m/s] ``name``'s commands are limited to: the physics' ``vmax`` for a defence
+    that declares its own (calibrated), else the paper's ``Params.vmax``."""
+    entry = DEFENCES.get(name)
+    return world_params.vmax if entry is not None and "vmax" in entry.world_defaults \
+        else params.vmax
+
+
+def behind_safety(name: str, built: Defence, scene: Scene, params: Params,
+                  world_params: WorldParams, safety: Any = None) -> Defence:
+    """``built`` (the defence ``name``) behind the safety QP, as a run puts it there: the QP
+    limits speed to :func:`command_limit`; ``safety``: its
+    :class:`~controllers.safety.SafetyParams` (None: ``name``'s, :func:`defence_safety`)."""
+    from rink_sim.defences.safe import SafeDefence
+
+    vmax = command_limit(name, params, world_params)
+    qp = params if vmax == params.vmax else replace(params, vmax=vmax)
+    return SafeDefence(built, scene.rink, qp, world_params,
+                       defence_safety(name) if safety is None else safety)
 
 
 def _paper(scene: Scene, params: Params, wp: WorldParams) -> Defence:
@@ -174,5 +190,6 @@ register_defence("calibrated", _calibrated, "a formation learned from real penal
                  safety=True, world_defaults=CALIBRATED_WORLD,
                  safety_defaults=CALIBRATED_SAFETY)
 
-__all__ = ["DEFENCES", "Defence", "DefenceSpec", "defence_names", "defence_safety",
-           "defence_world", "make_defence", "register_defence"]
+__all__ = ["DEFENCES", "Defence", "DefenceSpec", "behind_safety", "command_limit",
+           "defence_names", "defence_safety", "defence_world", "make_defence",
+           "register_defence"]

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -54,16 +55,29 @@ BLUE_LINE_X = 22.86
 HALF_LINE_X = 30.48
 DEFAULT_MODEL = Path(__file__).with_name("models") / "calibrated.json"
 _PERMS: dict[tuple[int, int], np.ndarray] = {}
+MAX_ENUMERATED = 5040
+"""Most pairings :func:`assign` enumerates (7! = 5040); larger problems go to scipy's solver."""
 DEFAULT_POLICY = {"kp": 2.0, "kv": 1.0, "hyst": 1.0, "mem": 0.0}
 """kp [1/s], kv [-], hyst [m], mem [s] (0: no memory of the start); see CalibratedDefence."""
 
 
 def assign(cost: np.ndarray) -> np.ndarray:
-    """Optimal assignment of the rows of a small (r, c) cost matrix, r <= c <= 6: the column of
-    each row (brute force over permutations)."""
+    """Optimal assignment of the rows of an (r, c) cost matrix, r <= c: the column of each row.
+
+    Up to :data:`MAX_ENUMERATED` pairings (7 defenders) by brute force over permutations (ties go
+    to the first in lexicographic order); beyond that the count grows as c!/(c − r)! (3.6 million
+    for 10, gigabytes a frame), so :func:`scipy.optimize.linear_sum_assignment` solves it.
+    """
     r, c = cost.shape
     if r == 0:
         return np.zeros(0, np.intp)
+    if math.perm(c, r) > MAX_ENUMERATED:
+        from scipy.optimize import linear_sum_assignment
+
+        rows, cols = linear_sum_assignment(cost)
+        out = np.empty(r, np.intp)
+        out[rows] = cols
+        return out
     key = (r, c)
     if key not in _PERMS:
         _PERMS[key] = np.array(list(itertools.permutations(range(c), r)), dtype=np.intp)

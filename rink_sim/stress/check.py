@@ -35,6 +35,13 @@ import numpy as np
 from controllers.command import Command
 from controllers.safety import SafetyParams
 from controllers.safety_rows import Kind
+from rink_sim.defences import (
+    DefenceSpec,
+    behind_safety,
+    command_limit,
+    defence_world,
+    make_defence,
+)
 from rink_sim.defences.safe import SafeDefence
 from rink_sim.sim.defence import PaperDefence
 from rink_sim.sim.simulation import Simulation
@@ -288,7 +295,8 @@ FrameHook = Callable[[int, np.ndarray, np.ndarray, np.ndarray, Command], None]
 
 def run_case(case: StressCase, world_params: WorldParams | None = None,
              limits: Limits | None = None, max_violations: int = 20,
-             on_frame: FrameHook | None = None, safety: SafetyParams | None = None) -> CaseResult:
+             on_frame: FrameHook | None = None, safety: SafetyParams | None = None,
+             defence: str = "paper") -> CaseResult:
     """Simulate ``case`` headless, checking every invariant at every physics step.
 
     Args:
@@ -299,16 +307,24 @@ def run_case(case: StressCase, world_params: WorldParams | None = None,
         on_frame: called with each control frame's state and command (tests compare it with
             :class:`Simulation`).
         safety: run the defence through the safety QP with these settings (``--safety``).
+        defence: a registered defence's name (``stress --defence``); its physics defaults
+            (:func:`rink_sim.defences.defence_world`) apply over ``world_params``, and the
+            commands' limit is its own (:func:`rink_sim.defences.command_limit`).
     """
     start = time.perf_counter()
     scene = case.scene
-    wp = world_params if world_params is not None else WorldParams()
-    safe = (SafeDefence(PaperDefence(scene.rink, case.params), scene.rink, case.params, wp,
-                        safety) if safety is not None else None)
-    sim = Simulation(scene, case.params, wp, defence=safe)
+    spec = DefenceSpec(defence, safety=False)
+    wp = defence_world(spec, world_params if world_params is not None else WorldParams())
+    assert wp is not None
+    base = (PaperDefence(scene.rink, case.params) if defence == "paper"
+            else make_defence(spec, scene, case.params, wp))
+    if safety is not None:
+        base = behind_safety(defence, base, scene, case.params, wp, safety)
+    safe = base if isinstance(base, SafeDefence) else None
+    sim = Simulation(scene, case.params, wp, defence=base)
     world = sim.world
     lim = (limits if limits is not None
-           else Limits(vmax=case.params.vmax,
+           else Limits(vmax=command_limit(defence, case.params, wp),
                        body_vmax=world.speed_cap if isinstance(world, SkaterWorld) else None))
     obs = _Observer(case, world, lim, sim.world_params.physics_dt(scene.fps), max_violations)
     sim.observer = obs

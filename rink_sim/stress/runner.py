@@ -18,7 +18,6 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import TextIO
 
-from controllers.safety import SafetyParams
 from rink_sim.dist.engine import Engine, Task, run_tasks
 from rink_sim.errors import ConfigError, SimulationError
 from rink_sim.sim.skater import SkaterModel
@@ -46,6 +45,9 @@ class StressConfig:
     skater: str = "auto"
     """The defenders' physics (``WorldParams.skater``): ``auto`` (the paper's disc), ``disc``,
     ``skater``."""
+    defence: str = "paper"
+    """The registered defence under test (``--defence``), with its own physics defaults and, with
+    ``safety``, its own safety-QP settings (the calibrated one: vmax 7 m/s, α = 2)."""
 
     def __post_init__(self) -> None:
         checks = (
@@ -66,6 +68,11 @@ class StressConfig:
         for flag, value, ok, allowed in checks:
             if not ok:
                 raise ConfigError(f"stress {flag}: got {value!r}; allowed: {allowed}")
+        from rink_sim.defences import defence_names
+
+        if self.defence not in defence_names():
+            raise ConfigError(f"stress --defence: got {self.defence!r}; allowed: "
+                              f"{', '.join(defence_names())}")
 
 
 @dataclass(frozen=True)
@@ -89,13 +96,15 @@ class StressReport:
         return not self.violations
 
 
-Job = tuple[int, int, float, bool, str]
+Job = tuple[int, int, float, bool, str, str]
 
 
 def _task(job: Job) -> CaseResult:
-    seed, players, duration, safe, skater = job
+    from rink_sim.defences import defence_safety
+
+    seed, players, duration, safe, skater, defence = job
     return run_case(generate(seed, players, duration), WorldParams(skater=SkaterModel(skater)),
-                    safety=SafetyParams() if safe else None)
+                    safety=defence_safety(defence) if safe else None, defence=defence)
 
 
 def run_stress(config: StressConfig, progress: Callable[[int, int], None] | None = None
@@ -111,7 +120,7 @@ def run_stress(config: StressConfig, progress: Callable[[int, int], None] | None
     start = time.perf_counter()
     seeds = range(config.seed_start, config.seed_start + config.seeds)
     modes = (False, True) if config.safety else (False,)
-    jobs = [(s, config.players, float(config.duration), m, config.skater)
+    jobs = [(s, config.players, float(config.duration), m, config.skater, config.defence)
             for m in modes for s in seeds]
     tasks = [Task(f"stress seed {job[0]}{' --safety' if job[3] else ''} {run}", _task, (job,))
              for run in ("first run", "rerun") for job in jobs]
@@ -218,7 +227,8 @@ def format_table(rows: Iterable[Sequence[str]], header: Sequence[str] = HEADER) 
 
 def print_report(report: StressReport, out: TextIO) -> None:
     c = report.config
-    print(f"stress: seeds {c.seed_start}..{c.seed_start + c.seeds - 1}, up to {c.players} players "
+    print(f"stress: defence {c.defence}, "
+          f"seeds {c.seed_start}..{c.seed_start + c.seeds - 1}, up to {c.players} players "
           f"per team, {c.duration:g} s scenes, every seed run twice, {c.jobs} job(s), "
           f"{report.wall_seconds:.1f} s wall", file=out)
     print(format_table(summary_rows(report)), file=out)
@@ -240,4 +250,5 @@ def print_report(report: StressReport, out: TextIO) -> None:
         print(f"  {v.line()}", file=out)
     print(f"reproduce one: python -m rink_sim stress --seed-start {viol[0].seed} --seeds 1 "
           f"--players {c.players} --duration {c.duration:g}"
+          f"{'' if c.defence == 'paper' else ' --defence ' + c.defence}"
           f"{' --safety' if c.safety else ''}", file=out)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -16,8 +17,11 @@ from rink_sim.calibrate import cv as cvmod  # noqa: E402
 from rink_sim.calibrate.fit import design, fit_arrays, fit_model  # noqa: E402
 from rink_sim.defences import DefenceSpec, defence_world  # noqa: E402
 from rink_sim.defences.calibrated import (  # noqa: E402
+    _PERMS,
+    MAX_ENUMERATED,
     N_FEAT,
     FormationModel,
+    assign,
     features,
     load_model,
 )
@@ -112,6 +116,20 @@ def test_world_defaults_apply_unless_the_user_set_them():
     kept = defence_world(DefenceSpec("calibrated", world_fixed=frozenset({"vmax"})), mine)
     assert kept is not None and (kept.vmax, kept.a_max) == (5.0, 4.4)
     assert defence_world("paper", mine) is mine
+
+
+@pytest.mark.parametrize("r, c", [(3, 4), (5, 5), (7, 7), (8, 8), (10, 10), (6, 10)])
+def test_assign_finds_a_planted_optimum_at_any_size(r, c):
+    """A unique optimum planted in the costs (0 on one injective pairing, >= 1 elsewhere) is
+    found both by the enumeration (<= 7! pairings) and, beyond it, by the solver, which must not
+    enumerate (10 defenders would be 3.6 million pairings a frame)."""
+    rng = np.random.default_rng(r * 100 + c)
+    planted = rng.permutation(c)[:r]
+    cost = 1.0 + rng.random((r, c)) * 9.0
+    cost[np.arange(r), planted] = 0.0
+    _PERMS.pop((r, c), None)
+    np.testing.assert_array_equal(assign(cost), planted)
+    assert ((r, c) in _PERMS) == (math.perm(c, r) <= MAX_ENUMERATED)
 
 
 def test_run_calibrated_out_of_the_box(tmp_path):

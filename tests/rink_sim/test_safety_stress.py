@@ -177,3 +177,33 @@ def test_stress_safety_prints_both_side_by_side(capsys):
     table = [ln for ln in out.splitlines() if ln.startswith("| net_pileup") or
              ln.startswith("|                | safety")]
     assert len(table) >= 2
+
+
+def test_stress_runs_the_calibrated_defence_with_its_own_physics_and_qp():
+    """``stress --defence calibrated``: its physics (vmax 7 m/s) is the limit the checks hold
+    the commands to, and its safety QP is the registered one (α = 2), so the shipped setting is
+    what the stress suite measures. A corner pile-up of 8 v 10 keeps every invariant with it."""
+    case = generate(1, 10, 1.5)
+    on = run_case(case, safety=SafetyParams(alpha=2.0), defence="calibrated")
+    assert on.safety and not on.violations and on.safety_failures == 0
+    assert 3.0 < on.max_u <= 7.0 + 1e-9  # the calibrated limit, not the paper's 3 m/s
+    assert on.contacts_defenders == 0 and on.contacts_boards == 0
+    off = run_case(case, defence="calibrated")
+    assert not off.safety and not off.violations
+
+
+def test_stress_defence_flag_reaches_the_runs_and_a_bad_name_is_refused(capsys):
+    from rink_sim.errors import ConfigError
+    from rink_sim.stress.runner import StressConfig
+
+    p = argparse.ArgumentParser(prog="rink_sim")
+    stress_cli.add_stress_parser(p.add_subparsers(dest="command", required=True))
+    args = p.parse_args(["stress", "--seeds", "1", "--seed-start", "1", "--duration", "0.5",
+                         "--jobs", "1", "--defence", "calibrated", "--safety"])
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("stress: defence calibrated,")
+    speed = next(ln for ln in out.splitlines() if ln.startswith("| total"))
+    assert float(speed.split("|")[9]) > 3.0  # max ‖u‖ above the paper's limit: calibrated ran
+    with pytest.raises(ConfigError, match=r"--defence: got 'nope'; allowed: calibrated"):
+        StressConfig(defence="nope")
