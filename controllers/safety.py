@@ -60,6 +60,9 @@ class SafetyParams:
         post_radius: radius of the goal-frame segments [m] (the physics' 0.05 m).
         alpha: class-K gain of the collision rows, ``ḣ ≥ −α h`` [1/s]. With the physics'
             τ = 0.25 s, α τ ≤ 1/4 makes the lagged approach to a barrier critically damped.
+        alpha_defenders, alpha_attackers: the gain of the defender–defender and of the
+            defender–attacker rows [1/s] (None: ``alpha``). A defence may approach attackers
+            faster (marking) while keeping team-mates and the boards at the damped ``alpha``.
         weight_boards, weight_defenders, weight_attackers, weight_passcut: the exact-penalty
             weights of the slacks (module docstring); the goal frames share the boards' weight.
         slack_quadratic: ρ, the slacks' small quadratic weight (keeps the QP strictly convex).
@@ -74,6 +77,8 @@ class SafetyParams:
     margin_boards: float = 0.05
     post_radius: float = 0.05
     alpha: float = 1.0
+    alpha_defenders: float | None = None
+    alpha_attackers: float | None = None
     weight_boards: float = 1e6
     weight_defenders: float = 1e5
     weight_attackers: float = 1e4
@@ -94,11 +99,24 @@ class SafetyParams:
                 self.solver == "piqp" or self.solver.startswith("qpsolvers:")):
             raise ValueError(f"SafetyParams.solver: got {self.solver!r}; allowed 'piqp' "
                              "or 'qpsolvers:NAME'")
+        for name in ("alpha_defenders", "alpha_attackers"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)
+                                  or not (math.isfinite(v) and v > 0)):
+                raise ValueError(f"SafetyParams.{name}: got {v!r}; allowed None (alpha) or a "
+                                 "finite number > 0")
         for name in ("margin_defenders", "margin_attackers", "margin_boards"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (
                     math.isfinite(v) and 0 <= v <= 5):
                 raise ValueError(f"SafetyParams.{name}: got {v!r}; allowed a number in [0, 5] m")
+
+    @property
+    def gains(self) -> tuple[float, float, float]:
+        """(boards and goal frames, defender–defender, defender–attacker) class-K gains [1/s]."""
+        a = float(self.alpha)
+        return (a, a if self.alpha_defenders is None else float(self.alpha_defenders),
+                a if self.alpha_attackers is None else float(self.alpha_attackers))
 
     def weights(self) -> np.ndarray:
         """Slack weight per :class:`controllers.safety_rows.Kind`."""
@@ -192,7 +210,7 @@ class SafetyFilter:
         self._builder = sr.RowBuilder(
             self.vertices, self.normals, seg, r + sp_.margin_boards, self._seg_clear,
             2 * r + sp_.margin_defenders, 2 * r + sp_.margin_attackers, sp_.alpha, prm.vmax,
-            prm.d, prm.alpha_gain)
+            prm.d, prm.alpha_gain, *sp_.gains[1:])
 
     def rows(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder: int | None,
              target: np.ndarray) -> sr.Rows:
@@ -205,7 +223,8 @@ class SafetyFilter:
         whole distance matrices without building the rows (the common case costs a few numpy
         calls). The same test as ``rows.violation(un) <= tol`` on the collision rows: a row
         holds when ``ḣ + α h ≥ −tol·N`` with N its coefficients' norm."""
-        s, alpha, tol = self.safety, self.safety.alpha, self.safety.tol
+        s, tol = self.safety, self.safety.tol
+        alpha, alpha_d, alpha_a = s.gains
         r = s.radius
         cb = r + s.margin_boards
         if ((cb - x @ self.normals.T + self._offsets) * alpha - un @ self.normals.T > tol).any():
@@ -215,7 +234,7 @@ class SafetyFilter:
             dx, dy = x0[:, None] - x0[None, :], x1[:, None] - x1[None, :]
             d2 = dx * dx + dy * dy
             rate = 2.0 * (dx * (u0[:, None] - u0[None, :]) + dy * (u1[:, None] - u1[None, :]))
-            rate += alpha * (d2 - (2 * r + s.margin_defenders) ** 2)
+            rate += alpha_d * (d2 - (2 * r + s.margin_defenders) ** 2)
             np.fill_diagonal(rate, np.inf)
             if (-rate > (tol * 2.0 * math.sqrt(2.0)) * np.sqrt(d2)).any():
                 return False
@@ -224,7 +243,7 @@ class SafetyFilter:
             d2 = dx * dx + dy * dy
             rate = 2.0 * (dx * (u0[:, None] - vel[None, :, 0])
                           + dy * (u1[:, None] - vel[None, :, 1]))
-            rate += alpha * (d2 - (2 * r + s.margin_attackers) ** 2)
+            rate += alpha_a * (d2 - (2 * r + s.margin_attackers) ** 2)
             if (-rate > (2.0 * tol) * np.sqrt(d2)).any():
                 return False
         if len(self.segments):

@@ -238,18 +238,23 @@ class RowBuilder:
         segments: (S, 2, 2) static segments.
         board_gap, segment_gap, defender_gap, attacker_gap: the clearances [m].
         alpha, vmax, d, gamma: the rows' gain, the speed limit, the pass cut's d and gain.
+        alpha_defenders, alpha_attackers: the defender–defender and defender–attacker rows'
+            gains (None: ``alpha``).
     """
 
     def __init__(self, vertices: np.ndarray, normals: np.ndarray, segments: np.ndarray,
                  board_gap: float, segment_gap: float, defender_gap: float,
                  attacker_gap: float, alpha: float, vmax: float, d: float,
-                 gamma: float) -> None:
+                 gamma: float, alpha_defenders: float | None = None,
+                 alpha_attackers: float | None = None) -> None:
         self.normals = np.ascontiguousarray(normals, dtype=float)
         self.nT = np.ascontiguousarray(self.normals.T)
         self.offsets = np.einsum("kj,kj->k", vertices, normals)
         self.segments = segments
         self.gaps = (board_gap, segment_gap, defender_gap, attacker_gap)
         self.alpha, self.vmax, self.d, self.gamma = alpha, vmax, d, gamma
+        self.alpha_defenders = alpha if alpha_defenders is None else alpha_defenders
+        self.alpha_attackers = alpha if alpha_attackers is None else alpha_attackers
         if len(segments):
             self.seg_p = segments[:, 0]
             self.seg_ab = segments[:, 1] - segments[:, 0]
@@ -312,6 +317,11 @@ class RowBuilder:
         else:
             e = diff / dist[:, None]
         b = -alpha * (dist * dist - G2) / (SCALE * np.maximum(dist, 1e-12))
+        for gain, block in ((self.alpha_defenders, slice(nS, nS + len(di))),
+                            (self.alpha_attackers, slice(nS + len(di), None))):
+            if gain != alpha:  # that block's own gain, in the same expression
+                g2, sc, dd = G2[block], SCALE[block], dist[block]
+                b[block] = -gain * (dd * dd - g2) / (sc * np.maximum(dd, 1e-12))
         if m:
             va, ea = vel[aj], e[nS + len(di):]
             b[nS + len(di):] += ea[:, 0] * va[:, 0] + ea[:, 1] * va[:, 1]

@@ -171,11 +171,14 @@ def _calibrated(scene: Scene, params: Params, wp: WorldParams,
                              scene.puck, model or "", attacker_track=scene.attackers)
 
 
-CALIBRATED_SAFETY = {"alpha": 2.0}
-"""The calibrated defence's safety QP: collision rows ``ḣ ≥ −2·h``. The default α = 1/s slowed
-every approach to an attacker or a team-mate (0.2 m of matched distance held out); α = 2/s
-removes that cost. With the physics' τ = 0.25 s, α·τ = 0.5 is above the 1/4 of a critically
-damped approach (docs/safety.md): some margin traded for speed, not yet stress-tested."""
+CALIBRATED_SAFETY = {"alpha": 1.0, "alpha_attackers": 2.0}
+"""The calibrated defence's safety QP: the boards, goal frames and team-mates at the damped
+``ḣ ≥ −1·h`` (α·τ = 1/4 with the physics' τ = 0.25 s, docs/safety.md), the attackers at
+``ḣ ≥ −2·h``, so that marking is not slowed. One gain of 1/s for every row cost 0.22 m of matched
+distance over the real in-zone windows; one of 2/s removed that cost but let defenders collide
+with each other and the boards in the stress scenes (100 seeds: 37 defender–defender and 8 board
+contacts at 2/s; 0 and 0 with this split, which costs 0.06 m)."""
+
 
 CALIBRATED_WORLD = {"vmax": 7.0, "a_max": 4.4}
 """Physics closer to real skaters for the calibrated defence: top speed ~8 m/s (Budarick et al.

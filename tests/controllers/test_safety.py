@@ -26,6 +26,10 @@ GOAL = np.array([[[4.0, 13.0], [3.0, 13.0]], [[3.0, 13.0], [3.0, 17.0]]])
 HARD = (Kind.BOARDS, Kind.SEGMENTS, Kind.DEFENDERS, Kind.ATTACKERS)
 
 
+GAINS = [(None, None), (2.0, None), (None, 3.0), (0.5, 2.0)]
+"""(alpha_defenders, alpha_attackers) cases: None is the common ``alpha``."""
+
+
 def make(**kw) -> SafetyFilter:
     return SafetyFilter(Params(), SafetyParams(**kw), OUTLINE, GOAL)
 
@@ -296,15 +300,15 @@ def test_segment_prefilter_drops_only_rows_that_cannot_bind(seed):
 
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 6), m=st.integers(0, 5),
-       spread=st.sampled_from([3.0, 10.0, 25.0]))
-def test_screen_agrees_with_the_rows(seed, n, m, spread):
+       spread=st.sampled_from([3.0, 10.0, 25.0]), gains=st.sampled_from(GAINS))
+def test_screen_agrees_with_the_rows(seed, n, m, spread, gains):
     """``already_safe`` (whole distance matrices) says safe exactly when no collision row built
-    by :mod:`controllers.safety_rows` needs slack at u_nom."""
+    by :mod:`controllers.safety_rows` needs slack at u_nom, with one gain or per-kind gains."""
     rng = np.random.default_rng(seed)
     x = rng.uniform([0.3, 0.3], [spread, min(spread, 29.7)], (n, 2))
     att = rng.uniform([0.3, 0.3], [spread, min(spread, 29.7)], (m, 2))
     vel = rng.normal(0, 2, (m, 2))
     un = rng.uniform(-2.0, 2.0, (n, 2))
-    f = make()
+    f = make(alpha_defenders=gains[0], alpha_attackers=gains[1])
     rows = f.rows(x, att, vel, None, np.full(n, -1))
     assert f.already_safe(x, att, vel, un) == (not np.any(rows.violation(un) > SP.tol))

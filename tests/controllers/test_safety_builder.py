@@ -24,12 +24,13 @@ GOAL = np.array([[[4.0, 13.0], [3.0, 13.0]], [[3.0, 13.0], [3.0, 17.0]],
 def family_rows(f: SafetyFilter, x, att, vel, holder, target) -> sr.Rows:
     """The rows of the module's family functions, stacked (the reference)."""
     s, prm = f.safety, f.params
-    r, alpha, vmax = s.radius, s.alpha, prm.vmax
+    r, vmax = s.radius, prm.vmax
+    alpha, alpha_d, alpha_a = s.gains
     return sr.all_rows([
         sr.board_rows(x, f.vertices, f.normals, r + s.margin_boards, alpha, vmax),
         sr.segment_rows(x, f.segments, r + s.post_radius + s.margin_boards, alpha, vmax),
-        sr.defender_rows(x, 2 * r + s.margin_defenders, alpha, vmax),
-        sr.attacker_rows(x, att, vel, 2 * r + s.margin_attackers, alpha, vmax),
+        sr.defender_rows(x, 2 * r + s.margin_defenders, alpha_d, vmax),
+        sr.attacker_rows(x, att, vel, 2 * r + s.margin_attackers, alpha_a, vmax),
         sr.passcut_rows(x, att, vel, target, holder, prm.d, prm.alpha_gain),
     ])
 
@@ -53,10 +54,13 @@ def scene(rng: np.random.Generator, n: int, m: int, spread: float, coincide: boo
 
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 6), m=st.integers(0, 6),
-       spread=st.sampled_from([0.5, 2.0, 6.0]))
-def test_builder_makes_the_family_rows(seed, n, m, spread):
-    """The same rows in the same order (identities exact, coefficients to rounding)."""
-    f = SafetyFilter(Params(), SafetyParams(), paper_outline(), GOAL)
+       spread=st.sampled_from([0.5, 2.0, 6.0]),
+       gains=st.sampled_from([(None, None), (2.0, None), (None, 3.0), (0.5, 2.0)]))
+def test_builder_makes_the_family_rows(seed, n, m, spread, gains):
+    """The same rows in the same order (identities exact, coefficients to rounding), with one
+    gain or per-kind gains (``alpha_defenders``, ``alpha_attackers``)."""
+    sp = SafetyParams(alpha_defenders=gains[0], alpha_attackers=gains[1])
+    f = SafetyFilter(Params(), sp, paper_outline(), GOAL)
     x, att, vel, holder, target = scene(np.random.default_rng(seed), n, m, spread)
     got, want = f.rows(x, att, vel, holder, target), family_rows(f, x, att, vel, holder, target)
     assert np.array_equal(got.keys(), want.keys())

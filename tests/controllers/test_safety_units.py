@@ -36,6 +36,31 @@ def test_positive_settings_are_checked(name, bad):
         SafetyParams(**{name: bad})
 
 
+@pytest.mark.parametrize("name", ["alpha_defenders", "alpha_attackers"])
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan, True, "1"])
+def test_per_kind_gains_are_checked(name, bad):
+    with pytest.raises(ValueError, match=f"SafetyParams.{name}: got"):
+        SafetyParams(**{name: bad})
+    assert SafetyParams(alpha=1.5).gains == (1.5, 1.5, 1.5)  # None: the common gain
+
+
+def test_per_kind_gains_enter_their_own_rows_by_hand():
+    """alpha 1, alpha_defenders 3, alpha_attackers 2. Two resting defenders 2 m apart with an
+    attacker 2 m above the first, moving at v = (0, −1), far from the boards: the pair row is
+    e·(u₀ − u₁)/√2 ≥ −3 h / (2√2 d) and the attacker row e·u₀ ≥ −2 h / (2 d) + e·v, with
+    h = d² − gap² (gaps 2r + m = 0.95)."""
+    f = make(alpha_defenders=3.0, alpha_attackers=2.0)
+    x = np.array([[30.0, 15.0], [32.0, 15.0]])
+    att, vel = np.array([[30.0, 17.0]]), np.array([[0.0, -1.0]])
+    rows = f.rows(x, att, vel, None, np.full(2, -1))
+    h = 2.0**2 - 0.95**2
+    pair = rows.b[(rows.i1 == 0) & (rows.i2 == 1)]
+    np.testing.assert_allclose(pair, [-3.0 * h / (2.0 * math.sqrt(2.0) * 2.0)], rtol=1e-12)
+    a0 = rows.b[(rows.i1 == 0) & (rows.i2 < 0) & (rows.tag == 0) & (rows.kind == Kind.ATTACKERS)]
+    # e = (x₀ − a)/d = (0, −1), so e·v = 1
+    np.testing.assert_allclose(a0, [-2.0 * h / (2.0 * 2.0) + 1.0], rtol=1e-12)
+
+
 @pytest.mark.parametrize("name", ["margin_defenders", "margin_attackers", "margin_boards"])
 def test_margins_are_checked(name):
     for bad in (-0.01, 5.01, math.nan, False):
