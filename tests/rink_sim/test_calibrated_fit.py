@@ -118,8 +118,10 @@ def test_placed_matches_fixed_slots_by_hand():
 def test_calibrated_runs_behind_its_own_safety_settings():
     sc = real_scene()
     built = make_defence("calibrated", sc, Params())
-    assert defence_safety("calibrated").alpha == 2.0 and defence_safety("paper").alpha == 1.0
-    assert built.filter.safety.alpha == 2.0  # type: ignore[attr-defined]
+    assert defence_safety("calibrated").gains == (1.0, 1.0, 2.0)  # attackers approached at 2/s
+    assert defence_safety("paper").gains == (1.0, 1.0, 1.0)
+    assert built.filter.safety.gains == (1.0, 1.0, 2.0)  # type: ignore[attr-defined]
+    assert built.filter._builder.alpha_attackers == 2.0  # type: ignore[attr-defined]
 
 
 def test_coach_deviations_per_power_play_by_hand():
