@@ -12,7 +12,13 @@ from scene_fixtures import tiny_scene
 from controllers.params import Params
 from controllers.safety import SafetyParams
 from rink_sim.cli import stress as stress_cli
-from rink_sim.defences import DEFENCES, DefenceSpec, make_defence, register_defence
+from rink_sim.defences import (
+    DEFENCES,
+    DefenceSpec,
+    defence_safety,
+    make_defence,
+    register_defence,
+)
 from rink_sim.defences.safe import SafeDefence
 from rink_sim.sim.rink import Rink, RinkPreset
 from rink_sim.sim.scene import scene_from_dict
@@ -166,11 +172,15 @@ def test_pileup_with_safety_has_no_free_contacts():
     assert not on.violations
 
 
-def test_stress_safety_prints_both_side_by_side(capsys):
+def stress_args(*argv: str) -> argparse.Namespace:
+    """``stress`` options parsed by the CLI's own parser: one seed of 0.5 s, one process."""
     p = argparse.ArgumentParser(prog="rink_sim")
     stress_cli.add_stress_parser(p.add_subparsers(dest="command", required=True))
-    args = p.parse_args(["stress", "--seeds", "1", "--seed-start", "2", "--duration", "0.5",
-                         "--jobs", "1", "--players", "3", "--safety"])
+    return p.parse_args(["stress", "--seeds", "1", "--duration", "0.5", "--jobs", "1", *argv])
+
+
+def test_stress_safety_prints_both_side_by_side(capsys):
+    args = stress_args("--seed-start", "2", "--players", "3", "--safety")
     assert args.func(args) == 0
     out = capsys.readouterr().out
     assert "with --safety:" in out and "contacts, without and with --safety:" in out
@@ -181,10 +191,11 @@ def test_stress_safety_prints_both_side_by_side(capsys):
 
 def test_stress_runs_the_calibrated_defence_with_its_own_physics_and_qp():
     """``stress --defence calibrated``: its physics (vmax 7 m/s) is the limit the checks hold
-    the commands to, and its safety QP is the registered one (α = 2), so the shipped setting is
-    what the stress suite measures. A corner pile-up of 8 v 10 keeps every invariant with it."""
+    the commands to, and its safety QP is the registered one (attackers at 2/s), so the shipped
+    setting is what the stress suite measures. A corner pile-up of 8 v 10 keeps every invariant
+    with it."""
     case = generate(1, 10, 1.5)
-    on = run_case(case, safety=SafetyParams(alpha=2.0), defence="calibrated")
+    on = run_case(case, safety=defence_safety("calibrated"), defence="calibrated")
     assert on.safety and not on.violations and on.safety_failures == 0
     assert 3.0 < on.max_u <= 7.0 + 1e-9  # the calibrated limit, not the paper's 3 m/s
     assert on.contacts_defenders == 0 and on.contacts_boards == 0
@@ -196,10 +207,7 @@ def test_stress_defence_flag_reaches_the_runs_and_a_bad_name_is_refused(capsys):
     from rink_sim.errors import ConfigError
     from rink_sim.stress.runner import StressConfig
 
-    p = argparse.ArgumentParser(prog="rink_sim")
-    stress_cli.add_stress_parser(p.add_subparsers(dest="command", required=True))
-    args = p.parse_args(["stress", "--seeds", "1", "--seed-start", "1", "--duration", "0.5",
-                         "--jobs", "1", "--defence", "calibrated", "--safety"])
+    args = stress_args("--seed-start", "1", "--defence", "calibrated", "--safety")
     assert args.func(args) == 0
     out = capsys.readouterr().out
     assert out.startswith("stress: defence calibrated,")
