@@ -42,7 +42,7 @@ class _Layout:
     second defender's column block in ``dense`` (n, a dummy, when none), tag, kind, key (the
     pass-cut slots' tag and key are the frame's), the bit mask of the row's defenders; ``thr``
     (R,) the exact drop test (a row is kept when ``b > thr``); ``g2``, ``coef`` (−α / scale),
-    ``scale``, ``div`` per squared-distance row;
+    ``neg_gain`` (−α), ``scale``, ``div`` per squared-distance row (α its block's gain);
     ``sign2`` (R,) −1 on pair rows, 0 elsewhere (``a2 = sign2 a1``); ``diff_map`` the ±1 matrix
     taking the defenders and attackers stacked to the pair and attacker differences; the
     buffers ``bbuf`` (R,) and ``abuf`` (R, 2) the frame's b and a1 are written into (the boards'
@@ -52,6 +52,7 @@ class _Layout:
     thr: np.ndarray
     g2: np.ndarray
     coef: np.ndarray
+    neg_gain: np.ndarray
     scale: np.ndarray
     div: np.ndarray
     sign2: np.ndarray
@@ -73,12 +74,15 @@ class RowBuilder:
         segments: (S, 2, 2) static segments.
         board_gap, segment_gap, defender_gap, attacker_gap: the clearances [m].
         alpha, vmax, d, gamma: the rows' gain, the speed limit, the pass cut's d and gain.
+        alpha_defenders, alpha_attackers: the defender–defender and defender–attacker rows'
+            gains (None: ``alpha``).
     """
 
     def __init__(self, vertices: np.ndarray, normals: np.ndarray, segments: np.ndarray,
                  board_gap: float, segment_gap: float, defender_gap: float,
                  attacker_gap: float, alpha: float, vmax: float, d: float,
-                 gamma: float) -> None:
+                 gamma: float, alpha_defenders: float | None = None,
+                 alpha_attackers: float | None = None) -> None:
         self.normals = np.ascontiguousarray(normals, dtype=float)
         offsets = np.einsum("kj,kj->k", vertices, normals)
         # b = −α (n·x − o − gap) = x·(−α n) + α (o + gap)
@@ -87,6 +91,8 @@ class RowBuilder:
         self.segments = segments
         self.gaps = (board_gap, segment_gap, defender_gap, attacker_gap)
         self.alpha, self.vmax, self.d, self.gamma = alpha, vmax, d, gamma
+        self.alpha_defenders = alpha if alpha_defenders is None else alpha_defenders
+        self.alpha_attackers = alpha if alpha_attackers is None else alpha_attackers
         if len(segments):
             self.seg_p = segments[:, 0]
             self.seg_ab = segments[:, 1] - segments[:, 0]
@@ -106,20 +112,21 @@ class RowBuilder:
         di, dj = np.triu_indices(n, 1)
         ai, aj = np.repeat(np.arange(n), m), np.tile(np.arange(m), n)
         none = np.full
-        blocks = [  # i1, i2, tag, kind, gap, scale, div, threshold factor
+        al, ad, aa = self.alpha, self.alpha_defenders, self.alpha_attackers
+        blocks = [  # i1, i2, tag, kind, gap, scale, div, threshold factor, gain
             (np.repeat(np.arange(n), K), none(n * K, -1), np.tile(np.arange(K), n),
-             Kind.BOARDS, 0.0, 1.0, 1.0, 1.0),
+             Kind.BOARDS, 0.0, 1.0, 1.0, 1.0, al),
             (np.repeat(np.arange(n), S), none(n * S, -1), np.tile(np.arange(S), n),
-             Kind.SEGMENTS, gs, 2.0, 1.0, 1.0),
-            (di, dj, none(len(di), -1), Kind.DEFENDERS, gd, 2.0 * root2, root2, root2),
-            (ai, none(n * m, -1), aj, Kind.ATTACKERS, ga, 2.0, 1.0, 1.0),
-            (np.arange(n), none(n, -1), none(n, -1), Kind.PASSCUT, 0.0, 1.0, 1.0, np.inf)]
+             Kind.SEGMENTS, gs, 2.0, 1.0, 1.0, al),
+            (di, dj, none(len(di), -1), Kind.DEFENDERS, gd, 2.0 * root2, root2, root2, ad),
+            (ai, none(n * m, -1), aj, Kind.ATTACKERS, ga, 2.0, 1.0, 1.0, aa),
+            (np.arange(n), none(n, -1), none(n, -1), Kind.PASSCUT, 0.0, 1.0, 1.0, np.inf, al)]
         size = [len(blk[0]) for blk in blocks]
         i1, i2, tag = (np.concatenate([blk[c] for blk in blocks]).astype(np.intp)
                        for c in range(3))
-        kind, g2, scale, div, thr = (np.repeat(np.array(
+        kind, g2, scale, div, thr, gain = (np.repeat(np.array(
             [blk[c] ** 2 if c == 4 else blk[c] for blk in blocks], dtype=float), size)
-            for c in range(3, 8))
+            for c in range(3, 9))
         kind = kind.astype(np.intp)
         bits = np.left_shift(1, i1) | np.where(i2 >= 0, np.left_shift(1, np.maximum(i2, 0)), 0)
         cols = np.column_stack([i1, i2, np.where(i2 >= 0, i2, n), tag, kind,
@@ -133,7 +140,7 @@ class RowBuilder:
         abuf = np.zeros((len(i1), 2))
         abuf[:n * K] = np.tile(self.normals, (n, 1))
         sl = slice(n * K, n * K + npt)
-        got = _Layout(cols, -self.vmax * thr, g2[sl], -self.alpha / scale[sl], scale[sl],
+        got = _Layout(cols, -self.vmax * thr, g2[sl], -gain[sl] / scale[sl], -gain[sl], scale[sl],
                       div[sl], np.where(i2 >= 0, -1.0, 0.0), diff_map, aj,
                       np.empty(len(i1)), abuf, n * K, n * S, len(di), n * m)
         self._idx[(n, m)] = got
@@ -178,7 +185,7 @@ class RowBuilder:
             diff[zero] = (1.0, 0.0)
             np.multiply(dist, dist, out=bp)
             bp -= L.g2
-            bp *= -self.alpha
+            bp *= L.neg_gain
             bp /= L.scale * np.maximum(dist, 1e-12)
             diff /= L.div[:, None]
         if m:  # the attackers' velocity (div = 1 there: a1 = e)
