@@ -38,124 +38,17 @@ is counted in :attr:`SafetyFilter.stats`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
+from controllers import safety_builder as sb
 from controllers import safety_rows as sr
 from controllers import safety_solve as ss
 from controllers.cbf import _APOTHEM, _NORMALS
 from controllers.params import Params
-
-
-@dataclass(frozen=True)
-class SafetyParams:
-    """The safety filter's settings (SI units).
-
-    Attributes:
-        radius: player radius [m] (the physics' 0.4 m).
-        margin_defenders, margin_attackers, margin_boards: extra gap kept from another defender,
-            an attacker, the boards and goal frames [m]. They absorb the defenders' velocity lag
-            (the force controller tracks u with a 0.25 s time constant).
-        post_radius: radius of the goal-frame segments [m] (the physics' 0.05 m).
-        alpha: class-K gain of the collision rows, ``ḣ ≥ −α h`` [1/s]. With the physics'
-            τ = 0.25 s, α τ ≤ 1/4 makes the lagged approach to a barrier critically damped.
-        alpha_defenders, alpha_attackers: the gain of the defender–defender and of the
-            defender–attacker rows [1/s] (None: ``alpha``). A defence may approach attackers
-            faster (marking) while keeping team-mates and the boards at the damped ``alpha``.
-        weight_boards, weight_defenders, weight_attackers, weight_passcut: the exact-penalty
-            weights of the slacks (module docstring); the goal frames share the boards' weight.
-        slack_quadratic: ρ, the slacks' small quadratic weight (keeps the QP strictly convex).
-        solver: ``"piqp"`` (default: piqp's own API) or ``"qpsolvers:NAME"`` (through
-            qpsolvers with its solver NAME, e.g. ``qpsolvers:piqp``).
-        tol: a row counts as violated when it needs more slack than this [m/s].
-    """
-
-    radius: float = 0.4
-    margin_defenders: float = 0.15
-    margin_attackers: float = 0.15
-    margin_boards: float = 0.05
-    post_radius: float = 0.05
-    alpha: float = 1.0
-    alpha_defenders: float | None = None
-    alpha_attackers: float | None = None
-    weight_boards: float = 1e6
-    weight_defenders: float = 1e5
-    weight_attackers: float = 1e4
-    weight_passcut: float = 1e2
-    slack_quadratic: float = 1.0
-    solver: str = "piqp"
-    warm_start: bool = True
-    tol: float = 1e-6
-
-    def __post_init__(self) -> None:
-        for name in ("radius", "alpha", "weight_boards", "weight_defenders", "weight_attackers",
-                     "weight_passcut", "slack_quadratic", "tol", "post_radius"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (
-                    math.isfinite(v) and v > 0):
-                raise ValueError(f"SafetyParams.{name}: got {v!r}; allowed a finite number > 0")
-        if not isinstance(self.solver, str) or not (
-                self.solver == "piqp" or self.solver.startswith("qpsolvers:")):
-            raise ValueError(f"SafetyParams.solver: got {self.solver!r}; allowed 'piqp' "
-                             "or 'qpsolvers:NAME'")
-        for name in ("alpha_defenders", "alpha_attackers"):
-            v = getattr(self, name)
-            if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)
-                                  or not (math.isfinite(v) and v > 0)):
-                raise ValueError(f"SafetyParams.{name}: got {v!r}; allowed None (alpha) or a "
-                                 "finite number > 0")
-        for name in ("margin_defenders", "margin_attackers", "margin_boards"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (
-                    math.isfinite(v) and 0 <= v <= 5):
-                raise ValueError(f"SafetyParams.{name}: got {v!r}; allowed a number in [0, 5] m")
-
-    @property
-    def gains(self) -> tuple[float, float, float]:
-        """(boards and goal frames, defender–defender, defender–attacker) class-K gains [1/s]."""
-        a = float(self.alpha)
-        return (a, a if self.alpha_defenders is None else float(self.alpha_defenders),
-                a if self.alpha_attackers is None else float(self.alpha_attackers))
-
-    def weights(self) -> np.ndarray:
-        """Slack weight per :class:`controllers.safety_rows.Kind`."""
-        return np.array([self.weight_boards, self.weight_boards, self.weight_defenders,
-                         self.weight_attackers, self.weight_passcut])
-
-
-@dataclass
-class SafetyStats:
-    """Counters of one filter's life (one run).
-
-    ``frames`` calls; ``solves`` QPs solved (the others were already safe); ``failures`` solver
-    failures (braking fallback); ``slack_max`` and ``slack_rows``, per row kind (indexed by
-    :class:`~controllers.safety_rows.Kind`), the largest slack a solution needed [m/s] and how
-    many rows needed more than ``tol``.
-    """
-
-    frames: int = 0
-    solves: int = 0
-    failures: int = 0
-    active_set: int = 0
-    slack_max: list[float] = field(default_factory=lambda: [0.0] * len(sr.Kind))
-    slack_rows: list[int] = field(default_factory=lambda: [0] * len(sr.Kind))
-
-
-@dataclass(frozen=True, eq=False)
-class SafetyResult:
-    """One frame's output: ``u`` (n, 2); ``solved`` whether a QP ran; ``failed`` whether it failed
-    (the movers then brake); ``rows`` the CBF rows (None when ``u_nom`` was already safe: the
-    screen of :meth:`SafetyFilter.filter` proved it without building them); ``slack`` (k,) each
-    row's violation ``max(0, b − a·u)`` at ``u`` [m/s]; ``movers`` the defenders the QP was
-    solved for."""
-
-    u: np.ndarray
-    solved: bool
-    failed: bool
-    rows: sr.Rows | None
-    slack: np.ndarray
-    movers: np.ndarray
+from controllers.safety_types import SafetyParams as SafetyParams  # re-exported
+from controllers.safety_types import SafetyResult as SafetyResult
+from controllers.safety_types import SafetyStats as SafetyStats
 
 
 def _inward_normals(outline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -172,6 +65,10 @@ def _inward_normals(outline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if np.any(length <= 0):
         raise ValueError("SafetyFilter: outline has repeated vertices")
     return poly, np.column_stack([-edge[:, 1], edge[:, 0]]) / length[:, None]
+
+
+_NONE = np.zeros(0, dtype=np.intp)
+_NONE.setflags(write=False)
 
 
 class SafetyFilter:
@@ -200,6 +97,7 @@ class SafetyFilter:
         self._weights = self.safety.weights()
         self._after_qp = False
         self._warm: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+        self._qp_buffers: dict[int, tuple[np.ndarray, ...]] = {}
         self._offsets = np.einsum("kj,kj->k", self.vertices, self.normals)
         sp_ = self.safety
         self._seg_clear = sp_.radius + sp_.post_radius + sp_.margin_boards
@@ -207,14 +105,14 @@ class SafetyFilter:
         self._seg_e = seg[:, 1] - seg[:, 0]
         self._seg_inv = 1.0 / np.maximum(np.einsum("sj,sj->s", self._seg_e, self._seg_e), 1e-300)
         r, prm = sp_.radius, params
-        self._builder = sr.RowBuilder(
+        self._builder = sb.RowBuilder(
             self.vertices, self.normals, seg, r + sp_.margin_boards, self._seg_clear,
             2 * r + sp_.margin_defenders, 2 * r + sp_.margin_attackers, sp_.alpha, prm.vmax,
             prm.d, prm.alpha_gain, *sp_.gains[1:])
 
     def rows(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder: int | None,
              target: np.ndarray) -> sr.Rows:
-        """Every CBF row of this frame (:class:`controllers.safety_rows.RowBuilder`)."""
+        """Every CBF row of this frame (:class:`controllers.safety_builder.RowBuilder`)."""
         return self._builder.rows(x, att, vel, target, holder)
 
     def already_safe(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray,
@@ -278,22 +176,24 @@ class SafetyFilter:
         self.stats.frames += 1
         vmax = self.params.vmax
         fast = np.hypot(un[:, 0], un[:, 1]) > vmax * (1.0 + 1e-12)
-        none = np.zeros(0, dtype=np.intp)
+        any_fast = bool(fast.any())
         # the screen is a shortcut to the same answer; after a QP frame, the rows are needed
-        if not force_qp and not self._after_qp and not np.any(fast) and self.already_safe(
+        if not force_qp and not self._after_qp and not any_fast and self.already_safe(
                 x, att, vel, un):
             pi, _, pa, _, pb, _, _ = sr.passcut_rows(x, att, vel, tgt, holder, self.params.d,
                                                   self.params.alpha_gain)
             if not (pb - (pa[:, 0] * un[pi, 0] + pa[:, 1] * un[pi, 1]) > self.safety.tol).any():
-                return SafetyResult(un, False, False, None, np.zeros(0), none)
+                return SafetyResult(un, False, False, None, np.zeros(0), _NONE)
         rows = self.rows(x, att, vel, holder, tgt)
-        slack = rows.violation(un)
-        if not force_qp and not np.any(fast) and not np.any(slack > self.safety.tol):
+        r0 = rows.b - rows.lhs(un)
+        bad = r0 > self.safety.tol
+        if not force_qp and not any_fast and not bad.any():
             self._after_qp = False
-            return SafetyResult(un, False, False, rows, slack, none)
+            return SafetyResult(un, False, False, rows, np.maximum(0.0, r0), _NONE)
+        slack = r0
         self.stats.solves += 1
         self._after_qp = True
-        movers = np.arange(n) if force_qp else self._qp_set(un, rows, slack)
+        movers = np.arange(n) if force_qp else self._qp_set(un, rows, slack, bad, fast)
         um = self._solve(un, rows, movers)
         u = un.copy()
         if um is None:
@@ -303,28 +203,47 @@ class SafetyFilter:
         u[movers] = um
         speed = np.hypot(u[:, 0], u[:, 1])
         over = speed > vmax
-        u[over] *= (vmax / speed[over])[:, None]  # solver tolerance only
+        if over.any():
+            u[over] *= (vmax / speed[over])[:, None]  # solver tolerance only
         slack = rows.violation(u)
-        st = self.stats
-        for kind, (cnt, top, bad) in enumerate(sr.per_kind(rows.kind, slack, self.safety.tol)):
-            if cnt:  # the kinds with rows this frame
-                st.slack_max[kind] = max(st.slack_max[kind], top)
-                st.slack_rows[kind] += bad
+        st, tol = self.stats, self.safety.tol
+        used = np.flatnonzero(slack > 0.0)  # rows without slack change no counter
+        for kind, val in zip(rows.kind[used].tolist(), slack[used].tolist(), strict=True):
+            if val > st.slack_max[kind]:
+                st.slack_max[kind] = val
+            if val > tol:
+                st.slack_rows[kind] += 1
         return SafetyResult(u, True, False, rows, slack, movers)
 
-    def _qp_set(self, un: np.ndarray, rows: sr.Rows, slack: np.ndarray) -> np.ndarray:
+    def _qp_set(self, un: np.ndarray, rows: sr.Rows, slack: np.ndarray,
+                bad: np.ndarray | None = None, fast: np.ndarray | None = None) -> np.ndarray:
         """The defenders the QP must move: every connected component (linked by the
         defender–defender rows) holding a violated row or an over-fast command. Every other
         component's part of the QP is solved by its nominal command at cost 0 (the QP is
-        separable across components), so leaving it out is exact."""
+        separable across components), so leaving it out is exact. ``bad`` (rows violated beyond
+        ``tol``) and ``fast`` (over-fast commands) as the caller computed them, or None."""
         n = len(un)
-        two = rows.i2 >= 0
-        bad = slack > self.safety.tol
-        seeds = set(rows.i1[bad].tolist()) | set(rows.i2[bad & two].tolist())
-        seeds |= set(np.flatnonzero(np.hypot(un[:, 0], un[:, 1])
-                                    > self.params.vmax * (1.0 + 1e-12)).tolist())
-        if len(seeds) == n:  # every defender holds a violated row: all of them move
+        if bad is None:
+            bad = slack > self.safety.tol
+        if fast is None:
+            fast = np.hypot(un[:, 0], un[:, 1]) > self.params.vmax * (1.0 + 1e-12)
+        if rows.bits is not None and n < 63:  # the violated rows' defenders, as one bit mask
+            held = int(np.bitwise_or.reduce(rows.bits[bad]))
+            if fast.any():
+                held |= sum(1 << i for i in np.flatnonzero(fast).tolist())
+            if held == (1 << n) - 1:  # every defender holds a violated row: all of them move
+                return np.arange(n, dtype=np.intp)
+            hit = np.array([(held >> i) & 1 for i in range(n)], dtype=bool)
+        else:
+            hit = np.zeros(n + 1, dtype=bool)  # the last entry takes the rows' i2 = −1
+            hit[rows.i1[bad]] = True
+            hit[rows.i2[bad]] = True
+            hit = hit[:n]
+        hit |= fast
+        if hit.all():  # every defender holds a violated row: all of them move
             return np.arange(n, dtype=np.intp)
+        seeds = np.flatnonzero(hit).tolist()
+        two = rows.i2 >= 0
         parent = list(range(n))
 
         def root(i: int) -> int:
@@ -347,7 +266,11 @@ class SafetyFilter:
         ``SafetyParams.solver`` with the speed polygon's edges added as they are needed
         (constraint generation: a solution of the QP with a subset of edges that satisfies all 32
         is the solution of the full QP). Returns u of the movers, None when the solver failed."""
-        A, b, w, keys = self.dense(rows, movers)
+        n = len(un)
+        if rows.dense is not None and len(movers) == n and rows.dense.shape[1] == 2 * n:
+            A, b, w, keys = self._dense_all(rows, n)
+        else:
+            A, b, w, keys = self.dense(rows, movers)
         u0 = un[movers].ravel()
         rho = self.safety.slack_quadratic
         E0, V0 = ss.member(keys, self._warm[0]), ss.member(keys, self._warm[1])
@@ -371,6 +294,30 @@ class SafetyFilter:
                 at, V = got[1], got[2]
             self._warm = (keys[at], keys[V])
         return z
+
+    def _dense_all(self, rows: sr.Rows, n: int
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`dense` when every defender moves, the polygon edges first: written into
+        buffers kept per team size whose polygon part is filled once (valid until the next
+        frame; the same rows as :meth:`dense`, in another order)."""
+        k = len(rows)
+        P = len(_NORMALS) * n
+        got = self._qp_buffers.get(n)
+        if got is None or len(got[1]) < P + k:
+            pb, pw, pk, poly = ss._polygon_rows(n, np.arange(n), self.params.vmax)
+            size = P + max(k, 2 * len(got[1]) - P if got is not None else 256)
+            bufs: tuple[np.ndarray, ...] = (np.zeros((size, 2 * n)), np.zeros(size),
+                                            np.zeros(size), np.zeros(size, dtype=np.int64))
+            for buf, part in zip(bufs, (poly, pb, pw, pk), strict=True):
+                buf[:P] = part
+            got = bufs
+            self._qp_buffers[n] = got
+        A, b, w, keys = (arr[:P + k] for arr in got)
+        A[P:] = rows.dense
+        b[P:] = rows.b
+        np.take(self._weights, rows.kind, out=w[P:])
+        keys[P:] = rows.keys()
+        return A, b, w, keys
 
     def _generated(self, un: np.ndarray, rows: sr.Rows, movers: np.ndarray
                    ) -> np.ndarray | None:
