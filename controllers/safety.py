@@ -97,6 +97,8 @@ class SafetyFilter:
         self._weights = self.safety.weights()
         self._after_qp = False
         self._warm: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+        self._warm_masks: tuple[tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray,
+                                np.ndarray] | None = None
         self._qp_buffers: dict[int, tuple[np.ndarray, ...]] = {}
         self._offsets = np.einsum("kj,kj->k", self.vertices, self.normals)
         sp_ = self.safety
@@ -180,9 +182,9 @@ class SafetyFilter:
         # the screen is a shortcut to the same answer; after a QP frame, the rows are needed
         if not force_qp and not self._after_qp and not any_fast and self.already_safe(
                 x, att, vel, un):
-            pi, _, pa, _, pb, _, _ = sr.passcut_rows(x, att, vel, tgt, holder, self.params.d,
-                                                  self.params.alpha_gain)
-            if not (pb - (pa[:, 0] * un[pi, 0] + pa[:, 1] * un[pi, 1]) > self.safety.tol).any():
+            tol, ul = self.safety.tol, un.tolist()
+            if not any(bh - (ax * ul[i][0] + ay * ul[i][1]) > tol
+                       for i, ax, ay, bh in self._builder.passcut(x, att, vel, tgt, holder)):
                 return SafetyResult(un, False, False, None, np.zeros(0), _NONE)
         rows = self.rows(x, att, vel, holder, tgt)
         r0 = rows.b - rows.lhs(un)
@@ -231,15 +233,26 @@ class SafetyFilter:
             held = int(np.bitwise_or.reduce(rows.bits[bad]))
             if fast.any():
                 held |= sum(1 << i for i in np.flatnonzero(fast).tolist())
-            if held == (1 << n) - 1:  # every defender holds a violated row: all of them move
+            full = (1 << n) - 1
+            if held == full:  # every defender holds a violated row: all of them move
                 return np.arange(n, dtype=np.intp)
-            hit = np.array([(held >> i) & 1 for i in range(n)], dtype=bool)
-        else:
-            hit = np.zeros(n + 1, dtype=bool)  # the last entry takes the rows' i2 = −1
-            hit[rows.i1[bad]] = True
-            hit[rows.i2[bad]] = True
-            hit = hit[:n]
-        hit |= fast
+            # the components holding them: grow the mask by every pair row touching it (a
+            # pair row's bits are its two defenders) until no pair row crosses its border
+            links = rows.bits[rows.i2 >= 0].tolist()
+            grown = True
+            while grown and held != full:
+                grown = False
+                for link in links:
+                    if link & held and link & ~held:
+                        held |= link
+                        grown = True
+            if held == full:
+                return np.arange(n, dtype=np.intp)
+            return np.array([i for i in range(n) if (held >> i) & 1], dtype=np.intp)
+        hit = np.zeros(n + 1, dtype=bool)  # the last entry takes the rows' i2 = −1
+        hit[rows.i1[bad]] = True
+        hit[rows.i2[bad]] = True
+        hit = hit[:n] | fast
         if hit.all():  # every defender holds a violated row: all of them move
             return np.arange(n, dtype=np.intp)
         seeds = np.flatnonzero(hit).tolist()
@@ -273,12 +286,17 @@ class SafetyFilter:
             A, b, w, keys = self.dense(rows, movers)
         u0 = un[movers].ravel()
         rho = self.safety.slack_quadratic
-        E0, V0 = ss.member(keys, self._warm[0]), ss.member(keys, self._warm[1])
+        warm, last = self._warm, self._warm_masks
+        if last is not None and last[0] is warm and len(last[1]) == len(keys) and bool(
+                (last[1] == keys).all()):  # the previous frame's rows: its masks (keys unique)
+            E0, V0 = last[2], last[3]
+        else:
+            E0, V0 = ss.member(keys, warm[0]), ss.member(keys, warm[1])
         if self.safety.warm_start and (E0.any() or V0.any()):  # from nothing: piqp is cheaper
             got = ss.active_set(A, b, w, rho, u0, E0, V0)
             if got is not None:
                 u, E, V = got
-                self._warm = (keys[E], keys[V])
+                self._set_warm(keys, E, V)
                 self.stats.active_set += 1
                 return u.reshape(-1, 2)
         z = self._generated(un, rows, movers)
@@ -292,8 +310,14 @@ class SafetyFilter:
             if got is not None:
                 z = got[0].reshape(-1, 2)
                 at, V = got[1], got[2]
-            self._warm = (keys[at], keys[V])
+            self._set_warm(keys, at, V)
         return z
+
+    def _set_warm(self, keys: np.ndarray, E: np.ndarray, V: np.ndarray) -> None:
+        """Keep the active rows (E) and the violated soft rows (V) for the next frame's start,
+        by key, and as masks over this frame's keys (reused when the next frame has the same)."""
+        self._warm = (keys[E], keys[V])
+        self._warm_masks = (self._warm, keys.copy(), E, V)
 
     def _dense_all(self, rows: sr.Rows, n: int
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

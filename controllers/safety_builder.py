@@ -66,6 +66,41 @@ class _Layout:
     n_att: int
 
 
+def passcut_row(X: list[float], X1: list[float], V1: list[float], x2: float, y2: float,
+                v2x: float, v2y: float, d: float, gamma: float, b2: float, ib2: float,
+                thr: float) -> tuple[float, float, float] | None:
+    """:func:`controllers.cbf.cbf_row_unchecked` for receiver X1 (velocity V1) and the puck holder
+    (x2, y2) (velocity (v2x, v2y)) in one function: the same float operations in the same order
+    (so the same bits), with ``b2 = 0.25 d d``, ``ib2 = 1 / b2`` and the usable threshold
+    ``thr = 1e-12 · 4/d²`` computed once; ``(âx, ây, b̂)``, or None when the row is not usable."""
+    x1, y1 = X1
+    dx, dy = x2 - x1, y2 - y1
+    length = math.hypot(dx, dy)
+    c, s = (dx / length, dy / length) if length > 0.0 else (1.0, 0.0)
+    floored = not length > d
+    if floored:
+        length = d
+    rx, ry = X[0] - 0.5 * (x1 + x2), X[1] - 0.5 * (y1 + y2)
+    al, be = c * rx + s * ry, -s * rx + c * ry
+    a2 = 0.25 * length * length
+    h = 1.0 - al * al / a2 - be * be / b2
+    prx = c * al / a2 - s * be / b2
+    pry = s * al / a2 + c * be / b2
+    if floored:
+        gx = gy = 0.0
+    else:
+        kn = 2.0 * al * be / length * (ib2 - 1.0 / a2)
+        ke = al * al / (a2 * 0.5 * length)
+        gx, gy = -s * kn + c * ke, c * kn + s * ke
+    ax, ay = -2.0 * prx, -2.0 * pry
+    big_b = (-gamma * h - ((prx - gx) * V1[0] + (pry - gy) * V1[1])
+             - ((prx + gx) * v2x + (pry + gy) * v2y))
+    norm = math.hypot(ax, ay)
+    if not norm > thr:
+        return None
+    return ax / norm, ay / norm, big_b / norm
+
+
 class RowBuilder:
     """Every row of a frame (module docstring).
 
@@ -99,6 +134,8 @@ class RowBuilder:
             self.seg_n2 = np.einsum("sj,sj->s", self.seg_ab, self.seg_ab)
             self.seg_tmap = np.ascontiguousarray((self.seg_ab / self.seg_n2[:, None]).T)
             self.seg_toff = np.einsum("sj,sj->s", self.seg_p, self.seg_ab) / self.seg_n2
+        b2 = 0.25 * d * d  # the pass cut's constants, as cbf's scalar row computes them
+        self._pc = (d, gamma, b2, 1.0 / b2, cbf._TINY_ROW * (4.0 / d / d))
         self._idx: dict[tuple[int, int], _Layout] = {}
         self._arange = np.arange(0)
 
@@ -148,6 +185,28 @@ class RowBuilder:
             self._arange = np.arange(len(i1))
         return got
 
+    def passcut(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray,
+                holder: int | None) -> list[tuple[int, float, float, float]]:
+        """The usable pass-cut rows ``(defender, âx, ây, b̂)`` of every defender with
+        ``target ≥ 0``, in increasing defender order (:func:`passcut_row`)."""
+        if holder is None:
+            return []
+        tl = target.tolist()
+        if max(tl, default=-1) < 0:
+            return []
+        xl, al, vl = x.tolist(), att.tolist(), vel.tolist()
+        hx, hy = al[holder]
+        hvx, hvy = vl[holder]
+        d, gamma, b2, ib2, thr = self._pc
+        out = []
+        for di, ai in enumerate(tl):
+            if ai >= 0:
+                row = passcut_row(xl[di], al[ai], vl[ai], hx, hy, hvx, hvy, d, gamma, b2, ib2,
+                                  thr)
+                if row is not None:
+                    out.append((di, *row))
+        return out
+
     def rows(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray,
              holder: int | None) -> Rows:
         """Every row of the frame, as :class:`Rows` with ``dense`` and ``key`` filled."""
@@ -194,17 +253,10 @@ class RowBuilder:
         # pass cut: one slot per defender, kept only when the defender has a usable row
         b[o:] = -np.inf
         npc = 0
-        if holder is not None and (target >= 0).any():
-            xl, al, vl = x.tolist(), att.tolist(), vel.tolist()
-            hx, hv = al[holder], vl[holder]
-            for di in np.flatnonzero(target >= 0).tolist():
-                ai = int(target[di])
-                ax, ay, bh, usable = cbf.cbf_row_unchecked(
-                    xl[di], al[ai], hx, vl[ai], hv, self.d, self.gamma)
-                if usable:
-                    a[o + di] = (ax, ay)
-                    b[o + di] = bh
-                    npc += 1
+        for di, ax, ay, bh in self.passcut(x, att, vel, target, holder):
+            a[o + di] = (ax, ay)
+            b[o + di] = bh
+            npc += 1
         keep = np.flatnonzero(b > L.thr)
         cols = L.cols[keep]
         if npc:  # the pass-cut rows' tag (their receiver) and key (a slot's has tag −1)

@@ -259,6 +259,38 @@ def test_qp_set_joins_a_group_through_a_satisfied_pair_row():
     assert f._qp_set(un, rows, slack).tolist() == [0, 1]
 
 
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 8), spread=st.sampled_from([1.5, 4.0]))
+def test_qp_set_bit_masks_match_the_components(seed, n, spread):
+    """The QP set from the rows' bit masks (the builder's rows) is the set of defenders whose
+    connected component of the pair rows holds a violated row or an over-fast command, computed
+    here by a plain graph search over the same rows."""
+    rng = np.random.default_rng(seed)
+    f = make()
+    x = rng.uniform(15.0, 15.0 + spread, (n, 2))
+    un = rng.normal(0.0, 1.5, (n, 2))
+    if rng.random() < 0.3:
+        un[int(rng.integers(n))] = (3.5, 0.0)  # over the speed limit
+    rows = f.rows(x, np.zeros((0, 2)), np.zeros((0, 2)), None, np.full(n, -1))
+    assert rows.bits is not None
+    slack = rows.violation(un)
+    fast = np.hypot(un[:, 0], un[:, 1]) > f.params.vmax * (1.0 + 1e-12)
+    seeds = set(rows.i1[slack > f.safety.tol].tolist()) | set(
+        rows.i2[(slack > f.safety.tol) & (rows.i2 >= 0)].tolist()) | set(
+        np.flatnonzero(fast).tolist())
+    adj: dict[int, set[int]] = {i: set() for i in range(n)}
+    for i, j in zip(rows.i1.tolist(), rows.i2.tolist(), strict=True):
+        if j >= 0:
+            adj[i].add(j)
+            adj[j].add(i)
+    reached, todo = set(seeds), list(seeds)
+    while todo:
+        for j in adj[todo.pop()] - reached:
+            reached.add(j)
+            todo.append(j)
+    assert f._qp_set(un, rows, slack).tolist() == sorted(reached)
+
+
 def test_messages_name_the_class():
     with pytest.raises(ValueError, match="^SafetyFilter: outline has repeated vertices$"):
         SafetyFilter(Params(), None, np.array([[0, 0], [1, 0], [1, 0], [1, 1], [0, 1.0]]))
