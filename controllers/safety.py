@@ -197,24 +197,29 @@ class SafetyFilter:
         self._after_qp = True
         movers = np.arange(n) if force_qp else self._qp_set(un, rows, slack, bad, fast)
         um = self._solve(un, rows, movers)
-        u = un.copy()
         if um is None:
+            u = un.copy()
             self.stats.failures += 1
             u[movers] = 0.0
             return SafetyResult(u, True, True, rows, rows.violation(u), movers)
-        u[movers] = um
+        if len(movers) == n:  # every defender moved: the solver's own (fresh) array
+            u = um
+        else:
+            u = un.copy()
+            u[movers] = um
         speed = np.hypot(u[:, 0], u[:, 1])
-        over = speed > vmax
-        if over.any():
+        if speed.max(initial=0.0) > vmax:
+            over = speed > vmax
             u[over] *= (vmax / speed[over])[:, None]  # solver tolerance only
         slack = rows.violation(u)
         st, tol = self.stats, self.safety.tol
-        used = np.flatnonzero(slack > 0.0)  # rows without slack change no counter
-        for kind, val in zip(rows.kind[used].tolist(), slack[used].tolist(), strict=True):
-            if val > st.slack_max[kind]:
-                st.slack_max[kind] = val
-            if val > tol:
-                st.slack_rows[kind] += 1
+        used = np.flatnonzero(slack)  # (slack ≥ 0) rows without slack change no counter
+        if len(used):
+            for kind, val in zip(rows.kind[used].tolist(), slack[used].tolist(), strict=True):
+                if val > st.slack_max[kind]:
+                    st.slack_max[kind] = val
+                if val > tol:
+                    st.slack_rows[kind] += 1
         return SafetyResult(u, True, False, rows, slack, movers)
 
     def _qp_set(self, un: np.ndarray, rows: sr.Rows, slack: np.ndarray,

@@ -46,7 +46,7 @@ class _Layout:
     ``sign2`` (R,) −1 on pair rows, 0 elsewhere (``a2 = sign2 a1``); ``diff_map`` the ±1 matrix
     taking the defenders and attackers stacked to the pair and attacker differences; the
     buffers ``bbuf`` (R,) and ``abuf`` (R, 2) the frame's b and a1 are written into (the boards'
-    a1 preset: their normals)."""
+    a1 preset: their normals), ``aflat`` the flat view of ``abuf``."""
 
     cols: np.ndarray
     thr: np.ndarray
@@ -60,6 +60,7 @@ class _Layout:
     aj: np.ndarray
     bbuf: np.ndarray
     abuf: np.ndarray
+    aflat: np.ndarray
     n_board: int
     n_seg: int
     n_pair: int
@@ -179,7 +180,7 @@ class RowBuilder:
         sl = slice(n * K, n * K + npt)
         got = _Layout(cols, -self.vmax * thr, g2[sl], -gain[sl] / scale[sl], -gain[sl], scale[sl],
                       div[sl], np.where(i2 >= 0, -1.0, 0.0), diff_map, aj,
-                      np.empty(len(i1)), abuf, n * K, n * S, len(di), n * m)
+                      np.empty(len(i1)), abuf, abuf.reshape(-1), n * K, n * S, len(di), n * m)
         self._idx[(n, m)] = got
         if len(self._arange) < len(i1):
             self._arange = np.arange(len(i1))
@@ -253,8 +254,10 @@ class RowBuilder:
         # pass cut: one slot per defender, kept only when the defender has a usable row
         b[o:] = -np.inf
         npc = 0
+        af = L.aflat
         for di, ax, ay, bh in self.passcut(x, att, vel, target, holder):
-            a[o + di] = (ax, ay)
+            af[2 * (o + di)] = ax  # scalar stores: a fraction of a tuple's
+            af[2 * (o + di) + 1] = ay
             b[o + di] = bh
             npc += 1
         keep = np.flatnonzero(b > L.thr)
