@@ -70,6 +70,22 @@ def independent(A: np.ndarray, order: np.ndarray, tol: float = 1e-8) -> np.ndarr
     return np.array(kept, dtype=np.intp)
 
 
+_EYES: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _eye(N: int, p: int) -> np.ndarray:
+    """The (N, N) zero matrix with ones on its first p diagonal entries (Fortran order, cached,
+    read-only: copy it)."""
+    got = _EYES.get((N, p))
+    if got is None:
+        got = np.zeros((N, N), order="F")
+        got[np.arange(p), np.arange(p)] = 1.0
+        got.setflags(write=False)
+        if N <= 64:  # the common small systems only (bounded: at most 64 × 64 of them)
+            _EYES[(N, p)] = got
+    return got
+
+
 def _equality_step(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
                    E: np.ndarray, V: np.ndarray, check: bool = False
                    ) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -82,19 +98,16 @@ def _equality_step(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: 
     if e + v == 0:
         return un.copy(), np.zeros(0), True
     N = p + e + v
-    M = np.zeros((N, N))
-    M.flat[:p * (N + 1):N + 1] = 1.0
+    M = _eye(N, p).copy(order="F")  # LAPACK's own layout: dgesv then works in place
     EV = np.concatenate((E, Vi)) if v else E
     B = A[EV]
     M[p:, :p] = B
     np.negative(B.T, out=M[:p, p:])
-    rhs = np.empty(N)
-    rhs[:p] = un
-    rhs[p:] = b[EV]
+    rhs = np.concatenate((un, b[EV]))
     if v:
         M.flat[(p + e) * (N + 1)::N + 1] = 1.0 / rho
         rhs[p + e:] += w[Vi] / rho
-    _, _, z, info = _dgesv(M, rhs)
+    _, _, z, info = _dgesv(M, rhs, overwrite_a=1, overwrite_b=1)
     if info != 0:
         if check:
             return un, np.zeros(e), False
@@ -132,12 +145,13 @@ def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.n
         # violated, every other row held; q > tol flags a V row satisfied or another violated
         r[E] = 0.0  # (held by construction; r of E is not read again)
         q = np.where(V, -r, r) if V.any() else r
-        bad = q > tol
         over = mu - w[E]  # > tol: a soft row's multiplier beyond its weight (−inf: hard)
-        if not (bad.any() or (len(E) and (mu.min() < -tol or over.max() > tol))):
+        if not (q.max(initial=-np.inf) > tol
+                or (len(E) and (mu.min() < -tol or over.max() > tol))):
             Em = np.zeros(K, dtype=bool)
             Em[E] = True
             return u, Em, V
+        bad = q > tol
         neg, big = mu < -tol, over > tol
         back = V & bad
         V = V & ~back
