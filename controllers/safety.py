@@ -235,7 +235,9 @@ class SafetyFilter:
         if fast is None:
             fast = np.hypot(un[:, 0], un[:, 1]) > self.params.vmax * (1.0 + 1e-12)
         if rows.bits is not None and n < 63:  # the violated rows' defenders, as one bit mask
-            held = int(np.bitwise_or.reduce(rows.bits[bad]))
+            held = 0
+            for bits in rows.bits[bad].tolist():  # few rows: cheaper than a ufunc reduction
+                held |= bits
             if fast.any():
                 held |= sum(1 << i for i in np.flatnonzero(fast).tolist())
             full = (1 << n) - 1
@@ -289,7 +291,7 @@ class SafetyFilter:
             A, b, w, keys = self._dense_all(rows, n)
         else:
             A, b, w, keys = self.dense(rows, movers)
-        u0 = un[movers].ravel()
+        u0 = un.reshape(-1) if len(movers) == n else un[movers].ravel()
         rho = self.safety.slack_quadratic
         warm, last = self._warm, self._warm_masks
         if last is not None and last[0] is warm and len(last[1]) == len(keys) and bool(
