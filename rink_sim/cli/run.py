@@ -217,9 +217,28 @@ def cmd_run(args: argparse.Namespace) -> int:
         from rink_sim.render.options import RenderOptions
 
         opts = RenderOptions(view=view_for(args, scene), speed=args.speed)
+    evaluated: dict[str, Any] = {}
+
+    def metrics() -> list[Path]:
+        """The metrics of the trace (written while the video is finished, if there is one)."""
+        from rink_sim.analysis.deviation import write_deviation
+        from rink_sim.analysis.metrics_io import evaluate_and_write
+        from rink_sim.sim.trace import read_trace
+
+        tr = read_trace(trace)  # once, for the metrics and the deviation table
+        evaluated["metrics"], written = evaluate_and_write(trace, scene, tr)
+        dev = evaluated["deviation"] = write_deviation(trace, scene, tr)
+        if dev is not None:
+            written.append(dev[0])
+        evaluated["written"] = written
+        return list(written)
+
     res = run_scene(scene, outputs, params=params, world_params=settings.world,
                     duration=args.duration, progress=not args.quiet,
-                    defence=defence_spec(args, defence), render_options=opts)
+                    defence=defence_spec(args, defence), render_options=opts,
+                    meanwhile=metrics if video is not None and not args.no_metrics else None)
+    if not args.no_metrics and not evaluated:  # headless: after the run, out of its wall time
+        metrics()
     print(
         f"simulated {res.sim_seconds:.1f} s of '{scene.name}' (defence {res.defence}, "
         f"p = {params.p:g}) in "
@@ -240,20 +259,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif c.get("qp_failures"):
         print(f"  note: {c['qp_failures']} CBF solves failed and fell back to u_nom")
     if not args.no_metrics:
-        from rink_sim.analysis.deviation import deviation_table, write_deviation
-        from rink_sim.analysis.metrics_io import evaluate_and_write, format_table
-        from rink_sim.sim.trace import read_trace
+        from rink_sim.analysis.deviation import deviation_table
+        from rink_sim.analysis.metrics_io import format_table
 
-        tr = read_trace(trace)  # once, for the metrics and the deviation table
-        metrics, written = evaluate_and_write(trace, scene, tr)
         print()
-        print(format_table(metrics))
-        dev = write_deviation(trace, scene, tr)
+        print(format_table(evaluated["metrics"]))
+        dev = evaluated["deviation"]
         if dev is not None:
-            written.append(dev[0])
             print("where the real killers deviated most from the simulated defence:")
             print(deviation_table(dev[1]))
-        print("  metrics  " + ", ".join(str(p) for p in written))
+        print("  metrics  " + ", ".join(str(p) for p in evaluated["written"]))
     return 0
 
 

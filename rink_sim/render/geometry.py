@@ -126,6 +126,13 @@ def make_zone_layout(length: float, width_m: float, blue_line: float, width_px: 
     return Layout(best.width, best.height, best.top, best.bottom, best.transform, best.unit, zoom)
 
 
+def view_layout(rink: Rink, view: str, width_px: int) -> Layout:
+    """The frame layout of ``view`` (``"zone"``: the defensive zone, else the whole rink)."""
+    if view == "zone":
+        return make_zone_layout(rink.length, rink.width, min(rink.blue_lines_x), width_px)
+    return make_layout(rink.length, rink.width, width_px)
+
+
 def density_layout(rink: Rink, geometry: DensityGeometry, grid: float) -> GridLayout:
     """The grid ``controllers.density.DensityGrid(rink.outline, Params(grid=grid), geometry)``
     lays the density φ on (``TraceFrame.phi``'s shape), without building the density itself."""

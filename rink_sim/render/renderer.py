@@ -36,8 +36,7 @@ from rink_sim.render.geometry import (
     Layout,
     PixelTransform,
     density_layout,
-    make_layout,
-    make_zone_layout,
+    view_layout,
     voronoi_cells,
     voronoi_edges,
 )
@@ -80,9 +79,7 @@ class Renderer:
         self.p = p
         self.cbf_d = cbf_d
         opts = self.options
-        self.layout: Layout = (
-            make_zone_layout(rink.length, rink.width, min(rink.blue_lines_x), opts.width)
-            if opts.view == "zone" else make_layout(rink.length, rink.width, opts.width))
+        self.layout: Layout = view_layout(rink, opts.view, opts.width)
         self._real_labels = lk.short_labels(tuple(real_ids))
         self._real_ids = tuple(real_ids)
         self._att_labels: dict[tuple[str, ...], dict[str, str]] = {}

@@ -173,6 +173,31 @@ class Mp4Writer:
             self._write(write_array)
         self.frames_written += 1
 
+    def input_fd(self) -> int:
+        """The write end of ffmpeg's stdin, for a drawing process to write the frames into
+        (:mod:`rink_sim.render.drawproc`); :meth:`release_input` once that process has it."""
+        if self._proc is None or self._proc.stdin is None or self._pipe is None:
+            raise OutputError(f"{self._where}: input_fd() outside the 'with' block")
+        return self._proc.stdin.fileno()
+
+    def release_input(self) -> None:
+        """Close this process's end of ffmpeg's stdin: another process writes the frames, and
+        ffmpeg sees the end of the video when that process closes its end (or dies). Set
+        :attr:`frames_written` to what it wrote before the block ends."""
+        if self._proc is not None and self._proc.stdin is not None:
+            with contextlib.suppress(OSError):
+                self._proc.stdin.close()
+        self._pipe = None
+
+    def ffmpeg_failed(self) -> str | None:
+        """What ffmpeg said if it has already stopped with an error, else None."""
+        if self._proc is None:
+            return None
+        code = self._proc.poll()
+        if not code:
+            return None
+        return self._ffmpeg_said() or f"exit status {code}"
+
     def _write(self, write: Callable[[], object]) -> None:
         """Run ``write``; a failed pipe write (EPIPE: ffmpeg has stopped) is an OutputError with
         what ffmpeg said."""

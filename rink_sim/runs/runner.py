@@ -11,7 +11,7 @@ import contextlib
 import dataclasses
 import platform
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -140,11 +140,22 @@ def run_scene(
     progress: bool = True,
     render_options: Any = None,
     defence: str | DefenceSpec | Defence | None = None,
+    meanwhile: Callable[[], Sequence[Path]] | None = None,
+    draw_process: bool | None = None,
 ) -> RunResult:
     """Simulate ``scene`` and write the requested outputs.
 
     ``defence``: a registered name (:mod:`rink_sim.defences`), a spec or a built defence;
     None is the paper's.
+
+    ``meanwhile``: called once the trace and its sidecar are written, while the video is still
+    being drawn and encoded (e.g. the metrics, which read the trace); it returns the files it
+    wrote, which are removed with the run's other outputs if the video then fails. An exception
+    it raises is raised once the video is finished, and the run's outputs are kept.
+
+    ``draw_process``: draw the video in a second process (:mod:`rink_sim.render.drawproc`)
+    while this one simulates; None (the default) does so where the platform allows. The frames,
+    and so the MP4, are the same either way.
     """
     want_frames = outputs.video is not None or outputs.snapshot is not None
     prm = params if params is not None else Params()
@@ -158,63 +169,132 @@ def run_scene(
             raise ConfigError(
                 f"--snapshot {outputs.snapshot_t} s is outside the run [0, {t_max:.2f}] s"
             )
+    if outputs.video is not None and draw_process is None:
+        from rink_sim.render.drawproc import supported
+
+        draw_process = supported()
     start = time.perf_counter()
     snapshot: dict[str, np.ndarray] = {}
-    with contextlib.ExitStack() as stack:
-        trace = stack.enter_context(TraceWriter(outputs.trace)) if outputs.trace else None
-        sink = (
-            stack.enter_context(_visual_sink(sim, outputs, render_options, snapshot))
-            if want_frames
-            else None
-        )
-        bar = stack.enter_context(Progress(sim.n_frames, f"{scene.name}", enabled=progress))
-        facing = FacingCounter()
-        for fr in sim:
-            facing.add(fr)
-            if trace is not None:
-                trace.write(fr)
-            if sink is not None:
-                sink(fr)
-            bar.update()
-        stats = sim.stats.as_dict()
-        counters = getattr(built, "counters", None)
-        if callable(counters):  # e.g. the safety QP's solves and failures
-            stats.update(counters())
-    # the trace and the MP4 are complete; the sidecar and the snapshot come last, and a failure
-    # there removes what this run wrote, so no run ever leaves a partial set of outputs
+    written: list[Path] = []  # this run's published files: removed if a later step fails
+    failed: Exception | None = None  # raised by ``meanwhile``: re-raised once the video is done
     try:
-        if outputs.trace is not None:
-            write_meta(meta_path_for(outputs.trace), run_meta(sim, stats, facing))
-        if outputs.snapshot is not None and "image" in snapshot:
-            from rink_sim.render.video import write_png
+        with contextlib.ExitStack() as video:
+            drawing = (_start_drawing(video, sim, outputs, render_options)
+                       if outputs.video is not None and draw_process else None)
+            with contextlib.ExitStack() as stack:
+                trace = stack.enter_context(TraceWriter(outputs.trace)) if outputs.trace else None
+                sink: Callable[[TraceFrame], None] | None = None
+                if drawing is not None:
+                    sink = drawing.send
+                elif want_frames:
+                    sink = stack.enter_context(_visual_sink(sim, outputs, render_options,
+                                                            snapshot))
+                bar = stack.enter_context(Progress(sim.n_frames, f"{scene.name}",
+                                                   enabled=progress))
+                facing = FacingCounter()
+                for fr in sim:
+                    facing.add(fr)
+                    if trace is not None:
+                        trace.write(fr)
+                    if sink is not None:
+                        sink(fr)
+                    bar.update()
+                stats = sim.stats.as_dict()
+                counters = getattr(built, "counters", None)
+                if callable(counters):  # e.g. the safety QP's solves and failures
+                    stats.update(counters())
+            if drawing is not None:
+                drawing.end()  # the child finishes the video while the rest is written
+            if outputs.video is not None and drawing is None:
+                written.append(outputs.video)
+            # the trace is complete; the sidecar, the snapshot and the caller's files come
+            # after it, and a failure there removes what this run wrote, so no run ever leaves
+            # a partial set of outputs
+            if outputs.trace is not None:
+                written.append(outputs.trace)
+                write_meta(meta_path_for(outputs.trace), run_meta(sim, stats, facing))
+                written.append(meta_path_for(outputs.trace))
+            if outputs.snapshot is not None and "image" in snapshot:
+                from rink_sim.render.video import write_png
 
-            write_png(outputs.snapshot, snapshot["image"])
+                write_png(outputs.snapshot, snapshot["image"])
+                written.append(outputs.snapshot)
+            if meanwhile is not None:
+                try:
+                    written.extend(meanwhile())
+                except Exception as e:  # the run's own outputs are complete: keep them
+                    failed = e
+            if drawing is not None:
+                drawing.finish()
+        if drawing is not None:  # published when the block closed
+            written.extend(p for p in (outputs.video, outputs.snapshot) if p is not None)
     except BaseException:
-        for path in (outputs.trace, outputs.video,
-                     meta_path_for(outputs.trace) if outputs.trace else None):
-            if path is not None:
-                with contextlib.suppress(OSError):
-                    Path(path).unlink()
+        for path in written:
+            with contextlib.suppress(OSError):
+                Path(path).unlink()
         raise
+    if failed is not None:
+        raise failed
     wall = time.perf_counter() - start
     return RunResult(scene.name, sim.n_frames, (sim.n_frames - 1) / scene.fps, wall, outputs, stats,
                      sim.defence.name)
 
 
+def renderer_args(scene: Scene, params: Params, options: Any = None) -> dict[str, Any]:
+    """The keyword arguments of the :class:`~rink_sim.render.renderer.Renderer` of a run of
+    ``scene`` under ``params`` (picklable, for the drawing process)."""
+    from rink_sim.render.options import RenderOptions
+
+    return {
+        "rink": scene.rink,
+        "options": options if options is not None else RenderOptions(),
+        "scene_name": scene.name,
+        "p": params.p,
+        "geometry": scene.rink.density_geometry(params),
+        "grid": params.grid,
+        "cbf_d": params.d,
+        "real_ids": tuple(scene.defender_ids),
+    }
+
+
 def make_renderer(scene: Scene, params: Params, options: Any = None) -> Any:
     """The :class:`~rink_sim.render.renderer.Renderer` of a run of ``scene`` under ``params``."""
-    from rink_sim.render.renderer import Renderer, RenderOptions
+    from rink_sim.render.renderer import Renderer
 
-    return Renderer(
-        scene.rink,
-        options if options is not None else RenderOptions(),
-        scene_name=scene.name,
-        p=params.p,
-        geometry=scene.rink.density_geometry(params),
-        grid=params.grid,
-        cbf_d=params.d,
-        real_ids=scene.defender_ids,
-    )
+    return Renderer(**renderer_args(scene, params, options))
+
+
+def _start_drawing(stack: contextlib.ExitStack, sim: Simulation, outputs: RunOutputs,
+                   render_options: Any) -> Any:
+    """Open the MP4 (ffmpeg) and the drawing process feeding it, inside ``stack``; the snapshot
+    frame, if any, goes to a temporary PNG renamed once the MP4 is published."""
+    from rink_sim.atomic import forget_temp, make_temp, publish
+    from rink_sim.render.drawproc import DrawProcess
+    from rink_sim.render.geometry import view_layout
+    from rink_sim.render.video import Mp4Writer
+
+    assert outputs.video is not None
+    scene = sim.scene
+    args = renderer_args(scene, sim.params, render_options)
+    opts = args["options"]
+    layout = view_layout(scene.rink, opts.view, opts.width)
+    size = (layout.width, layout.height)
+    snap = None
+    if outputs.snapshot is not None and outputs.snapshot_t is not None:
+        dest, tmp = outputs.snapshot, make_temp(outputs.snapshot, suffix=".tmp.png")
+        snap = (int(round(outputs.snapshot_t * scene.fps)), tmp)
+
+        def snapshot_exit(exc_type: Any, exc: Any, tb: Any) -> None:
+            if exc_type is None and tmp.stat().st_size > 0:
+                publish(tmp, dest)
+                return
+            forget_temp(tmp)
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+        stack.push(snapshot_exit)  # runs after the MP4 is published (or discarded)
+    writer = stack.enter_context(Mp4Writer(outputs.video, scene.fps * opts.speed, size))
+    return stack.enter_context(DrawProcess(writer, args, size, scene.fps, snap))
 
 
 def render_frames(scene: Scene, params: Params, frames: Sequence[TraceFrame],

@@ -1,0 +1,78 @@
+"""The drawing process: ``python -m rink_sim.render.drawworker RING CTRL ACK VIDEO``.
+
+Started by :class:`rink_sim.render.drawproc.DrawProcess`, never by hand. It reads the frames
+of a run from the feed (:func:`rink_sim.render.feed.read_feed`: the shared ring ``RING``, the
+control pipe ``CTRL``, the acknowledgement pipe ``ACK``), draws each with a
+:class:`~rink_sim.render.renderer.Renderer` built from the first object sent (the set-up: the
+renderer's arguments, the frame rate, the frame size the parent's ffmpeg expects, and the
+snapshot frame and its temporary PNG, if any) and writes it into ffmpeg's stdin, the file
+descriptor ``VIDEO`` (:class:`~rink_sim.render.pipe.FramePipe`, as in one process).
+
+Exit status: 0 when every frame is written and ffmpeg's stdin is closed; 1 on an error, with one
+line on stderr; 3 when the parent went away without ending the stream. Ctrl-C is the parent's to
+handle (it kills this process); SIGTERM ends it at once.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+EXIT_ERROR = 1
+EXIT_ORPHAN = 3
+
+
+def draw(ring: int, ctrl: int, ack: int, video: int) -> int:
+    """Draw every frame of the feed into ffmpeg's stdin ``video``; the exit status."""
+    from PIL import Image
+
+    from rink_sim.render.feed import read_feed
+    from rink_sim.render.pipe import FramePipe
+    from rink_sim.render.renderer import Renderer
+
+    frames = read_feed(ring, ctrl, ack)
+    setup: dict[str, Any] = next(frames)
+    renderer = Renderer(**setup["renderer"])
+    if tuple(renderer.size) != tuple(setup["size"]):
+        raise ValueError(f"frames of {renderer.size}; ffmpeg expects {tuple(setup['size'])}")
+    snap_frame, snap_path = setup.get("snapshot") or (None, None)
+    history = renderer.trail_history(float(setup["fps"]))
+    with open(video, "wb", closefd=True) as stream:
+        pipe = FramePipe(stream)
+        for fr in frames:
+            image = renderer.render_image(fr, history)
+            try:
+                pipe.write_image(image)
+            except OSError as e:
+                raise OSError(f"ffmpeg stopped reading at frame {fr.frame} ({e.strerror or e})"
+                              ) from e
+            if snap_path is not None and fr.frame == snap_frame:
+                import numpy as np
+
+                # as rink_sim.render.video.write_png writes it (the parent renames it)
+                Image.fromarray(np.asarray(image), "RGB").save(snap_path, format="PNG",
+                                                               optimize=True)
+            history.append(fr)
+        pipe.flush()
+    return 0
+
+
+def main(argv: list[str]) -> int:
+    from rink_sim.interrupts import worker_init
+
+    worker_init()
+    from rink_sim.render.feed import FeedClosed
+
+    try:
+        ring, ctrl, ack, video = (int(a) for a in argv)
+        return draw(ring, ctrl, ack, video)
+    except FeedClosed:
+        return EXIT_ORPHAN
+    except Exception as e:  # one line for the parent's message
+        detail = " ".join(str(e).split())[:300]
+        sys.stderr.write(f"{type(e).__name__}: {detail}\n")
+        return EXIT_ERROR
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

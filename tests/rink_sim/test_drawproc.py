@@ -1,0 +1,173 @@
+"""The video drawn in a second process (rink_sim.render.drawproc, feed, drawworker).
+
+The same bytes as drawing in one process; a child that fails or dies is a clear OutputError,
+never a hang, and leaves no file; an interrupted run kills the child.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controllers.params import Params
+from rink_sim.errors import OutputError
+from rink_sim.render import drawproc
+from rink_sim.render.drawproc import DrawProcess
+from rink_sim.render.feed import FeedClosed, FrameFeed, read_feed
+from rink_sim.render.geometry import view_layout
+from rink_sim.render.options import RenderOptions
+from rink_sim.render.video import Mp4Writer
+from rink_sim.runs.runner import RunOutputs, renderer_args, run_scene
+from rink_sim.sim.scene import load_scene
+from rink_sim.sim.simulation import Simulation
+
+pytestmark = pytest.mark.skipif(not drawproc.supported(), reason="POSIX only")
+
+SECONDS = 1.0
+
+
+@pytest.fixture(scope="module")
+def finland():
+    return load_scene("finland")
+
+
+@pytest.fixture(scope="module")
+def frames(finland):
+    return list(Simulation(finland, Params(), duration=0.3, keep_phi=True))
+
+
+def test_feed_keeps_order_and_bytes_across_wraps():
+    feed = FrameFeed(capacity=4096)  # ~5 payloads: the ring wraps dozens of times
+    got: list[bytes] = []
+    reader = threading.Thread(
+        target=lambda: got.extend(read_feed(feed.ring_fd, feed.ctrl_r, feed.ack_w)))
+    reader.start()
+    rng = np.random.default_rng(3)
+    sent = [rng.integers(0, 256, int(n), dtype=np.uint8).tobytes()
+            for n in rng.integers(1, 1800, 300)]
+    try:
+        for payload in sent:
+            feed.send_object(payload)
+        feed.end()
+        reader.join(20)
+    finally:
+        feed.close()
+    assert not reader.is_alive()
+    assert got == sent
+    assert feed.sent == len(sent)
+
+
+def test_feed_refuses_a_frame_larger_than_half_the_ring():
+    feed = FrameFeed(capacity=4096)
+    try:
+        with pytest.raises(ValueError, match="3000 bytes; the drawing process takes 1 to 2048"):
+            feed.send(b"x" * 3000)
+    finally:
+        feed.close()
+
+
+def test_feed_sees_a_reader_that_has_gone():
+    feed = FrameFeed(capacity=4096)
+    try:
+        feed.spawned()  # the reader's ends closed: as if the child had died
+        with pytest.raises(FeedClosed):
+            feed.send_object(b"frame")
+    finally:
+        feed.close()
+
+
+@pytest.mark.parametrize("view", ["full", "zone"])
+def test_same_bytes_as_drawing_in_one_process(tmp_path, finland, view):
+    for mode in (False, True):
+        d = tmp_path / str(mode)
+        d.mkdir()
+        run_scene(finland, RunOutputs(trace=d / "t.csv", video=d / "v.mp4",
+                                      snapshot=d / "s.png", snapshot_t=0.5),
+                  duration=SECONDS, progress=False, draw_process=mode,
+                  render_options=RenderOptions(view=view))
+    names = ["s.png", "t.csv", "t.meta.json", "v.mp4"]
+    for mode in ("False", "True"):
+        assert sorted(p.name for p in (tmp_path / mode).iterdir()) == names  # no temporaries
+    for name in ("s.png", "t.csv", "v.mp4"):
+        assert (tmp_path / "True" / name).read_bytes() == \
+            (tmp_path / "False" / name).read_bytes(), name
+    assert (tmp_path / "True" / "v.mp4").stat().st_size > 10_000
+
+
+def _writer(tmp_path: Path, scene) -> tuple[Mp4Writer, dict, tuple[int, int]]:
+    args = renderer_args(scene, Params(), RenderOptions())
+    layout = view_layout(scene.rink, "full", args["options"].width)
+    size = (layout.width, layout.height)
+    return Mp4Writer(tmp_path / "v.mp4", scene.fps, size), args, size
+
+
+def test_a_failing_child_is_one_clear_error_and_leaves_nothing(tmp_path, finland, frames):
+    writer, args, size = _writer(tmp_path, finland)
+    with pytest.raises(OutputError) as err:
+        with writer, DrawProcess(writer, args, size, finland.fps) as dp:
+            for fr in frames[:3]:
+                dp.send(fr)
+            dp.send("not a frame")  # the child's renderer raises on it
+            dp.finish()
+    msg = str(err.value)
+    assert "v.mp4" in msg and "the drawing process failed" in msg and "exit status 1" in msg
+    assert "AttributeError" in msg and "\n" not in msg
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_killed_child_is_a_clear_error_not_a_hang(tmp_path, finland, frames):
+    writer, args, size = _writer(tmp_path, finland)
+    with pytest.raises(OutputError, match=r"the drawing process died \(SIGKILL\)"):
+        with writer, DrawProcess(writer, args, size, finland.fps) as dp:
+            dp.send(frames[0])
+            assert dp._proc is not None
+            os.kill(dp._proc.pid, signal.SIGKILL)
+            dp._proc.wait()
+            for fr in frames[1:]:
+                dp.send(fr)  # the dead child's closed pipe is seen here or in finish()
+            dp.finish()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_child_that_never_started_drawing_is_reported(tmp_path, finland, monkeypatch):
+    writer, args, size = _writer(tmp_path, finland)
+    with pytest.raises(OutputError, match="frames of .* ffmpeg expects"):
+        with writer, DrawProcess(writer, args, (size[0] + 16, size[1]), finland.fps) as dp:
+            dp.finish()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_interrupted_run_kills_the_child_and_keeps_nothing(tmp_path, finland, monkeypatch):
+    seen: list[DrawProcess] = []
+    enter = DrawProcess.__enter__
+
+    def recording_enter(self):
+        seen.append(self)
+        return enter(self)
+
+    monkeypatch.setattr(DrawProcess, "__enter__", recording_enter)
+
+    def ctrl_c() -> list[Path]:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_scene(finland, RunOutputs(trace=tmp_path / "t.csv", video=tmp_path / "v.mp4"),
+                  duration=SECONDS, progress=False, draw_process=True, meanwhile=ctrl_c)
+    assert len(seen) == 1 and seen[0]._proc is None  # killed and waited for
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failure_while_the_video_finishes_keeps_the_run(tmp_path, finland):
+    def broken_metrics() -> list[Path]:
+        raise OutputError("metrics: no space left")
+
+    with pytest.raises(OutputError, match="no space left"):
+        run_scene(finland, RunOutputs(trace=tmp_path / "t.csv", video=tmp_path / "v.mp4"),
+                  duration=SECONDS, progress=False, draw_process=True,
+                  meanwhile=broken_metrics)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.meta.json", "v.mp4"]
