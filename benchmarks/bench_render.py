@@ -18,7 +18,8 @@ Each row gives wall-clock frames/s (or the real-time factor), the CPU time of th
 and of ffmpeg, and what that CPU cost allows on 2 idle cores: the machine is shared, so wall-clock
 figures move with other people's jobs and CPU time moves less. The benchmark also checks that
 nothing visible changed: the rendered frames of both trees (a SHA-1 per frame), the finland
-traces (the simulation must not change) and the finland MP4 files are compared byte for byte.
+traces (the simulation must not change) and the finland MP4 files are compared byte for byte, and
+where the bytes differ (other encoder settings) frame by frame after decoding.
 
 Run: ``.venv/bin/python benchmarks/bench_render.py`` (a few minutes on 2 cores;
 ``--seconds 10`` for a quicker look, ``--repeat 3`` for the best of three).
@@ -203,7 +204,25 @@ def idle_fps(row: dict[str, Any], cores: int = 2) -> float:
 
 
 def same(a: Path, b: Path) -> str:
-    return "identical" if a.read_bytes() == b.read_bytes() else "DIFFER"
+    if a.read_bytes() == b.read_bytes():
+        return "identical"
+    if a.suffix == ".mp4":  # encoder settings may change the bytes: are the pictures the same?
+        da, db = decoded(a), decoded(b)
+        if da == db:
+            return f"bytes differ, decoded frames identical ({len(da)} compared)"
+        return f"DIFFER in {sum(x != y for x, y in zip(da, db, strict=False))} decoded frames" \
+            + (f", {len(da)} against {len(db)} frames" if len(da) != len(db) else "")
+    return "DIFFER"
+
+
+def decoded(mp4: Path) -> list[str]:
+    """The MD5 of every decoded frame of ``mp4`` (ffmpeg's framemd5)."""
+    import imageio_ffmpeg
+
+    out = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(mp4), "-f",
+                          "framemd5", "-"], check=True, capture_output=True, text=True).stdout
+    return [line.rsplit(",", 1)[1].strip() for line in out.splitlines()
+            if line and not line.startswith("#")]
 
 
 def main() -> int:

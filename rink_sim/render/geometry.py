@@ -202,9 +202,10 @@ def voronoi_cells(sites: np.ndarray, region: np.ndarray) -> list[Cell]:
     than 1 mm) and non-finite sites are skipped as neighbours; a non-finite site has an empty cell.
     Cost O(n² K), cheap for the <= 10 defenders drawn.
     """
-    pts = [(float(x), float(y)) for x, y in np.asarray(sites, dtype=float).reshape(-1, 2)]
-    reg = [(float(x), float(y)) for x, y in np.asarray(region, dtype=float).reshape(-1, 2)]
-    finite = [bool(np.isfinite(x) and np.isfinite(y)) for x, y in pts]
+    # tolist(): the same floats as float() of each element, without a view per row
+    pts = [(x, y) for x, y in np.asarray(sites, dtype=float).reshape(-1, 2).tolist()]
+    reg = [(x, y) for x, y in np.asarray(region, dtype=float).reshape(-1, 2).tolist()]
+    finite = [math.isfinite(x) and math.isfinite(y) for x, y in pts]
     cells = []
     for i, (xi, yi) in enumerate(pts):
         poly, labels = reg, [-1] * len(reg)
