@@ -48,13 +48,6 @@ MACRO_BLOCK = 16
 """Frame width and height must be multiples of this (H.264 macroblocks, yuv420p chroma)."""
 
 
-ENCODER_THREADS = 1
-"""x264's threads. One encodes the same pictures (only the settings string in the file says
-``threads=1``) for ~9 % less CPU than its default of 1.5 per core, whose frame threads cost
-synchronisation; one thread keeps up with the drawing (~5 ms of CPU per 720p frame against
-~6 ms to draw it), and on two cores the other core is the drawing's or the simulation's."""
-
-
 class Mp4Writer:
     """Context manager writing an H.264 MP4 of ``size = (width, height)`` frames at ``fps``.
 
@@ -109,8 +102,7 @@ class Mp4Writer:
         # +faststart: the index goes first, so a browser starts playing before the end
         return [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-f", "rawvideo", "-vcodec", "rawvideo",
                 "-s", f"{w}x{h}", "-pix_fmt", "rgb24", "-r", _rate(self.fps), "-i", "-", "-an",
-                "-vcodec", "libx264", "-threads", str(ENCODER_THREADS), "-pix_fmt", "yuv420p",
-                "-v", "error",
+                "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-v", "error",
                 "-preset", self.preset, "-crf", str(self.crf), "-movflags", "+faststart",
                 str(out)]
 
