@@ -159,28 +159,30 @@ def run_scene(
     """
     want_frames = outputs.video is not None or outputs.snapshot is not None
     prm = params if params is not None else Params()
-    world_params = defence_world(defence, world_params)
-    built = make_defence(defence, scene, prm, world_params)
-    sim = Simulation(scene, prm, world_params, duration=duration, keep_phi=want_frames,
-                     defence=built)
-    if outputs.snapshot_t is not None:
-        t_max = (sim.n_frames - 1) / scene.fps
-        if not 0 <= outputs.snapshot_t <= t_max:
-            raise ConfigError(
-                f"--snapshot {outputs.snapshot_t} s is outside the run [0, {t_max:.2f}] s"
-            )
     if outputs.video is not None and draw_process is None:
         from rink_sim.render.drawproc import supported
 
         draw_process = supported()
-    start = time.perf_counter()
     snapshot: dict[str, np.ndarray] = {}
     written: list[Path] = []  # this run's published files: removed if a later step fails
     failed: Exception | None = None  # raised by ``meanwhile``: re-raised once the video is done
     try:
         with contextlib.ExitStack() as video:
-            drawing = (_start_drawing(video, sim, outputs, render_options)
+            # first, so the drawing process starts (imports, static layers) while the defence
+            # is built
+            drawing = (_start_drawing(video, scene, prm, outputs, render_options)
                        if outputs.video is not None and draw_process else None)
+            world_params = defence_world(defence, world_params)
+            built = make_defence(defence, scene, prm, world_params)
+            sim = Simulation(scene, prm, world_params, duration=duration, keep_phi=want_frames,
+                             defence=built)
+            if outputs.snapshot_t is not None:
+                t_max = (sim.n_frames - 1) / scene.fps
+                if not 0 <= outputs.snapshot_t <= t_max:
+                    raise ConfigError(
+                        f"--snapshot {outputs.snapshot_t} s is outside the run [0, {t_max:.2f}] s"
+                    )
+            start = time.perf_counter()
             with contextlib.ExitStack() as stack:
                 trace = stack.enter_context(TraceWriter(outputs.trace)) if outputs.trace else None
                 sink: Callable[[TraceFrame], None] | None = None
@@ -264,8 +266,8 @@ def make_renderer(scene: Scene, params: Params, options: Any = None) -> Any:
     return Renderer(**renderer_args(scene, params, options))
 
 
-def _start_drawing(stack: contextlib.ExitStack, sim: Simulation, outputs: RunOutputs,
-                   render_options: Any) -> Any:
+def _start_drawing(stack: contextlib.ExitStack, scene: Scene, params: Params,
+                   outputs: RunOutputs, render_options: Any) -> Any:
     """Open the MP4 (ffmpeg) and the drawing process feeding it, inside ``stack``; the snapshot
     frame, if any, goes to a temporary PNG renamed once the MP4 is published."""
     from rink_sim.atomic import forget_temp, make_temp, publish
@@ -274,8 +276,7 @@ def _start_drawing(stack: contextlib.ExitStack, sim: Simulation, outputs: RunOut
     from rink_sim.render.video import Mp4Writer
 
     assert outputs.video is not None
-    scene = sim.scene
-    args = renderer_args(scene, sim.params, render_options)
+    args = renderer_args(scene, params, render_options)
     opts = args["options"]
     layout = view_layout(scene.rink, opts.view, opts.width)
     size = (layout.width, layout.height)

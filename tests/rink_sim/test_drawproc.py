@@ -171,3 +171,29 @@ def test_a_failure_while_the_video_finishes_keeps_the_run(tmp_path, finland):
                   duration=SECONDS, progress=False, draw_process=True,
                   meanwhile=broken_metrics)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv", "t.meta.json", "v.mp4"]
+
+
+def test_cli_run_whose_drawing_process_dies_exits_2_with_one_line(tmp_path, monkeypatch,
+                                                                   capsys):
+    from rink_sim.cli.main import main
+
+    send = DrawProcess.send
+    calls = []
+
+    def send_then_kill(self, obj):
+        calls.append(obj)
+        if len(calls) == 6:  # the set-up and four frames drawn: the child dies
+            assert self._proc is not None
+            os.kill(self._proc.pid, signal.SIGKILL)
+            self._proc.wait()
+        send(self, obj)
+
+    monkeypatch.setattr(DrawProcess, "send", send_then_kill)
+    out = tmp_path / "out"
+    out.mkdir()
+    code = main(["run", "--scene", "finland", "--duration", str(SECONDS), "-q",
+                 "--out", str(out / "run.mp4"), "--snapshot", "0.5"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "run.mp4" in err[0] and "drawing process died (SIGKILL)" in err[0]
+    assert list(out.iterdir()) == []
