@@ -65,7 +65,8 @@ class DrawProcess:
                  fps: float, snapshot: tuple[int, Path] | None = None) -> None:
         self.writer = writer
         self.setup = {"renderer": renderer, "size": tuple(size), "fps": float(fps),
-                      "snapshot": None if snapshot is None else (snapshot[0], str(snapshot[1]))}
+                      "snapshot": None if snapshot is None
+                      else (snapshot[0], str(Path(snapshot[1]).absolute()))}
         self._where = f"video {str(writer.path)!r}"
         self._feed: FrameFeed | None = None
         self._proc: subprocess.Popen[bytes] | None = None
@@ -79,7 +80,10 @@ class DrawProcess:
             self._log = tempfile.TemporaryFile()
             fds = (*feed.child_fds, self.writer.input_fd())
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "rink_sim.render.drawworker", *(str(fd) for fd in fds)],
+                # -P: the current folder is not put first on the path; ROOT is (_child_env), so
+                # the child runs this very rink_sim whatever folder the run started in
+                [sys.executable, "-P", "-m", "rink_sim.render.drawworker",
+                 *(str(fd) for fd in fds)],
                 pass_fds=fds, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                 stderr=self._log, close_fds=True, process_group=0, env=_child_env())
             feed.spawned()
