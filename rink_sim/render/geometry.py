@@ -126,6 +126,13 @@ def make_zone_layout(length: float, width_m: float, blue_line: float, width_px: 
     return Layout(best.width, best.height, best.top, best.bottom, best.transform, best.unit, zoom)
 
 
+def view_layout(rink: Rink, view: str, width_px: int) -> Layout:
+    """The frame layout of ``view`` (``"zone"``: the defensive zone, else the whole rink)."""
+    if view == "zone":
+        return make_zone_layout(rink.length, rink.width, min(rink.blue_lines_x), width_px)
+    return make_layout(rink.length, rink.width, width_px)
+
+
 def density_layout(rink: Rink, geometry: DensityGeometry, grid: float) -> GridLayout:
     """The grid ``controllers.density.DensityGrid(rink.outline, Params(grid=grid), geometry)``
     lays the density φ on (``TraceFrame.phi``'s shape), without building the density itself."""
@@ -195,9 +202,10 @@ def voronoi_cells(sites: np.ndarray, region: np.ndarray) -> list[Cell]:
     than 1 mm) and non-finite sites are skipped as neighbours; a non-finite site has an empty cell.
     Cost O(n² K), cheap for the <= 10 defenders drawn.
     """
-    pts = [(float(x), float(y)) for x, y in np.asarray(sites, dtype=float).reshape(-1, 2)]
-    reg = [(float(x), float(y)) for x, y in np.asarray(region, dtype=float).reshape(-1, 2)]
-    finite = [bool(np.isfinite(x) and np.isfinite(y)) for x, y in pts]
+    # tolist(): the same floats as float() of each element, without a view per row
+    pts = [(x, y) for x, y in np.asarray(sites, dtype=float).reshape(-1, 2).tolist()]
+    reg = [(x, y) for x, y in np.asarray(region, dtype=float).reshape(-1, 2).tolist()]
+    finite = [math.isfinite(x) and math.isfinite(y) for x, y in pts]
     cells = []
     for i, (xi, yi) in enumerate(pts):
         poly, labels = reg, [-1] * len(reg)
