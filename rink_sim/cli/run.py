@@ -74,6 +74,10 @@ def add_parsers(sub: Any) -> None:
         "renders/<scene>.trace.csv)",
     )
     sp.add_argument("--no-video", action="store_true", help="skip the MP4 (headless, fastest)")
+    sp.add_argument("--one-process", action="store_true",
+                    help="draw the video in this process instead of a second one (the same "
+                    "MP4; the second process is faster on idle cores, this on a machine whose "
+                    "cores are busy with other work)")
     sp.add_argument(
         "--snapshot",
         type=nonneg_float("--snapshot"),
@@ -236,7 +240,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     res = run_scene(scene, outputs, params=params, world_params=settings.world,
                     duration=args.duration, progress=not args.quiet,
                     defence=defence_spec(args, defence), render_options=opts,
-                    meanwhile=metrics if video is not None and not args.no_metrics else None)
+                    meanwhile=metrics if video is not None and not args.no_metrics else None,
+                    draw_process=False if args.one_process else None)
     if not args.no_metrics and not evaluated:  # headless: after the run, out of its wall time
         metrics()
     print(

@@ -211,3 +211,17 @@ def test_a_headless_run_imports_no_drawing_code(tmp_path):
                          check=True, env=dict(os.environ, PYTHONPATH=str(drawproc.ROOT)),
                          cwd=tmp_path).stdout
     assert out.strip().splitlines()[-1] == "[]"
+
+
+def test_cli_one_process_draws_in_this_process(tmp_path, monkeypatch):
+    """``run --one-process`` never starts the drawing process, and writes the MP4 all the same."""
+    from rink_sim.cli.main import main
+
+    def no_child(self):
+        raise AssertionError("--one-process started the drawing process")
+
+    monkeypatch.setattr(DrawProcess, "__enter__", no_child)
+    out = tmp_path / "run.mp4"
+    assert main(["run", "--scene", "finland", "--duration", "0.3", "-q", "--no-metrics",
+                 "--one-process", "--out", str(out)]) == 0
+    assert out.stat().st_size > 0
