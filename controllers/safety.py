@@ -162,7 +162,7 @@ class SafetyFilter:
 
     def filter(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder: int | None,
                u_nom: np.ndarray, target: np.ndarray | None = None,
-               force_qp: bool = False) -> SafetyResult:
+               force_qp: bool = False, def_vel: np.ndarray | None = None) -> SafetyResult:
         """The safe command for one frame.
 
         Args:
@@ -171,7 +171,14 @@ class SafetyFilter:
             u_nom: (n, 2) the defence's command. target: (n,) pass-cut receiver per defender
                 (index into ``att``, −1 none), or None for no pass-cut rows.
             force_qp: solve the QP even when ``u_nom`` is already safe (tests).
+            def_vel: (n, 2) the defenders' velocities; with ``SafetyParams.lookahead`` L > 0
+                the rows are those of the predicted positions ``x + L·def_vel`` and
+                ``att + L·vel`` (ignored when None or L = 0).
         """
+        la = self.safety.lookahead
+        if la > 0 and def_vel is not None:
+            x = x + la * np.asarray(def_vel, dtype=float)
+            att = att + la * vel
         n = len(x)
         tgt = np.full(n, -1, dtype=np.intp) if target is None else np.asarray(target)
         un = np.array(u_nom, dtype=float).reshape(n, 2)

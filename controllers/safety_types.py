@@ -32,6 +32,12 @@ class SafetyParams:
         solver: ``"piqp"`` (default: piqp's own API) or ``"qpsolvers:NAME"`` (through
             qpsolvers with its solver NAME, e.g. ``qpsolvers:piqp``).
         tol: a row counts as violated when it needs more slack than this [m/s].
+        lookahead: L [s]; > 0 puts every row on the predicted positions ``p = x + L·v`` of the
+            defenders (v their velocity, passed to :meth:`SafetyFilter.filter`) and ``a + L·v``
+            of the attackers. With a force controller that tracks u with time constant τ,
+            ``v̇ = (u − v)/τ``, so ``p = x + τ·v`` moves exactly at ``ṗ = u``: L = τ makes the
+            single-integrator rows exact for the lagged body (while the force is unsaturated).
+            0 (the default): the rows on the positions themselves, as the issue's QP writes them.
     """
 
     radius: float = 0.4
@@ -50,6 +56,7 @@ class SafetyParams:
     solver: str = "piqp"
     warm_start: bool = True
     tol: float = 1e-6
+    lookahead: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("radius", "alpha", "weight_boards", "weight_defenders", "weight_attackers",
@@ -68,6 +75,10 @@ class SafetyParams:
                                   or not (math.isfinite(v) and v > 0)):
                 raise ValueError(f"SafetyParams.{name}: got {v!r}; allowed None (alpha) or a "
                                  "finite number > 0")
+        la = self.lookahead
+        if isinstance(la, bool) or not isinstance(la, int | float) or not (
+                math.isfinite(la) and 0 <= la <= 2):
+            raise ValueError(f"SafetyParams.lookahead: got {la!r}; allowed a number in [0, 2] s")
         for name in ("margin_defenders", "margin_attackers", "margin_boards"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (

@@ -60,7 +60,7 @@ def calibrated_maker(model: FormationModel) -> Callable[..., Any]:
     def make(scene: Scene, params: Params, world: Any) -> Any:
         qp = dataclasses.replace(params, vmax=world.vmax)  # as make_defence("calibrated")
         return SafeDefence(inner(scene, params, world), scene.rink, qp, world,
-                           defence_safety("calibrated"))
+                           defence_safety("calibrated"), fps=scene.fps)
     return make
 
 

@@ -143,7 +143,7 @@ def behind_safety(name: str, built: Defence, scene: Scene, params: Params,
     vmax = command_limit(name, params, world_params)
     qp = params if vmax == params.vmax else replace(params, vmax=vmax)
     return SafeDefence(built, scene.rink, qp, world_params,
-                       defence_safety(name) if safety is None else safety)
+                       defence_safety(name) if safety is None else safety, fps=scene.fps)
 
 
 def _paper(scene: Scene, params: Params, wp: WorldParams) -> Defence:
@@ -171,7 +171,7 @@ def _calibrated(scene: Scene, params: Params, wp: WorldParams,
                              scene.puck, model or "", attacker_track=scene.attackers)
 
 
-CALIBRATED_SAFETY = {"alpha": 1.0, "alpha_attackers": 2.0}
+CALIBRATED_SAFETY = {"alpha": 1.0, "alpha_attackers": 2.0, "lookahead": 0.25}
 """The calibrated defence's safety QP: the boards, goal frames and team-mates at the damped
 ``ḣ ≥ −1·h`` (α·τ = 1/4 with the physics' τ = 0.25 s, docs/safety.md), the attackers at
 ``ḣ ≥ −2·h``, so that marking is not slowed. One gain of 1/s for every row cost 0.22 m of matched

@@ -42,7 +42,7 @@ class SafeDefence:
 
     def __init__(self, inner: Defence, rink: Rink, params: Params,
                  world_params: WorldParams | None = None,
-                 safety: SafetyParams | None = None) -> None:
+                 safety: SafetyParams | None = None, fps: float | None = None) -> None:
         wp = world_params if world_params is not None else WorldParams()
         sp = safety if safety is not None else SafetyParams()
         self.inner = inner
@@ -53,6 +53,10 @@ class SafeDefence:
             rink.outline, goal_frame_segments(rink))
         self.last_result: SafetyResult | None = None
         self._false: dict[int, np.ndarray] = {}
+        self.dt = None if fps is None else 1.0 / float(fps)
+        """The control period [s]: with ``SafetyParams.lookahead`` the defenders' velocities are
+        the differences of their positions over it (None: no velocity, no lookahead)."""
+        self._prev: np.ndarray | None = None
 
     @property
     def last_phi(self) -> np.ndarray | None:
@@ -60,8 +64,14 @@ class SafeDefence:
 
     def command(self, state: State) -> Command:
         cmd = self.inner.command(state)
+        vel = None
+        if self.dt is not None and self.filter.safety.lookahead > 0:
+            x = np.asarray(state.defenders, dtype=float)
+            if self._prev is not None and self._prev.shape == x.shape:
+                vel = (x - self._prev) / self.dt
+            self._prev = x.copy()
         res = self.filter.filter(state.defenders, state.attackers, state.attacker_vel,
-                                 state.puck_holder, cmd.u, cmd.target)
+                                 state.puck_holder, cmd.u, cmd.target, def_vel=vel)
         self.last_result = res
         u = np.array(res.u, dtype=float)
         u.setflags(write=False)

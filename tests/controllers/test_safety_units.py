@@ -309,3 +309,29 @@ def test_screen_near_a_goal_frame_agrees_with_the_rows(gap):
     holds = not np.any(rows.violation(u)[rows.kind == Kind.SEGMENTS] > f.safety.tol)
     assert holds == (gap >= 0.5)
     assert f.already_safe(x, np.zeros((0, 2)), np.zeros((0, 2)), u) == holds
+
+
+@pytest.mark.parametrize("bad", [-0.1, 2.5, math.inf, math.nan, True, "0.25"])
+def test_lookahead_is_checked(bad):
+    with pytest.raises(ValueError, match="SafetyParams.lookahead: got"):
+        SafetyParams(lookahead=bad)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 5), m=st.integers(0, 4),
+       la=st.sampled_from([0.1, 0.25, 0.6]))
+def test_lookahead_is_the_qp_of_the_predicted_positions(seed, n, m, la):
+    """With lookahead L and the defenders' velocities v, the filter answers exactly as a filter
+    without lookahead given the predicted positions x + L·v and a + L·v_a; without velocities
+    it is the plain filter."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform([1.0, 1.0], [12.0, 29.0], (n, 2))
+    att = rng.uniform([1.0, 1.0], [12.0, 29.0], (m, 2))
+    vel = rng.normal(0.0, 2.0, (m, 2))
+    v = rng.normal(0.0, 2.0, (n, 2))
+    un = rng.uniform(-2.0, 2.0, (n, 2))
+    ahead = make(lookahead=la).filter(x, att, vel, None, un, def_vel=v)
+    moved = make().filter(x + la * v, att + la * vel, vel, None, un)
+    np.testing.assert_array_equal(ahead.u, moved.u)
+    plain = make(lookahead=la).filter(x, att, vel, None, un)
+    np.testing.assert_array_equal(plain.u, make().filter(x, att, vel, None, un).u)

@@ -219,3 +219,20 @@ def test_max_step_caps_one_step_of_motion() -> None:
     w.step_frame(np.zeros((1, 2)), NONE, 1 / 240)  # one physics step
     np.testing.assert_allclose(w.defender_state()[0][0], [30.03, 15.04], atol=1e-9)
     assert w.n_step_caps == 1
+
+
+def test_the_position_one_tau_ahead_moves_at_the_command() -> None:
+    """The safety QP's lookahead (``SafetyParams.lookahead`` = τ): with the force controller
+    unsaturated, v̇ = (u − v)/τ, so p = x + τ·v moves at ṗ = u whatever v is (to the explicit
+    step's O(dt) error), while x itself lags."""
+    tau = 0.25
+    w = world(tau=tau)
+    w.set_defender_positions(np.array([[30.0, 15.0]]))
+    for u in ((0.8, 0.0), (0.8, 0.6), (-0.4, 0.6)):  # m |u − v| / tau <= 240 N < 340 N
+        x0, v0 = w.defender_state()
+        w.step_frame(np.array([u]), NONE, FRAME)
+        x1, v1 = w.defender_state()
+        p_rate = ((x1 + tau * v1) - (x0 + tau * v0))[0] / FRAME
+        np.testing.assert_allclose(p_rate, u, atol=0.02 * np.hypot(*u) + 1e-9)
+        x_rate = (x1 - x0)[0] / FRAME
+        assert np.hypot(*(x_rate - u)) > 0.05  # the body itself lags the command

@@ -215,3 +215,29 @@ def test_stress_defence_flag_reaches_the_runs_and_a_bad_name_is_refused(capsys):
     assert float(speed.split("|")[9]) > 3.0  # max ‖u‖ above the paper's limit: calibrated ran
     with pytest.raises(ConfigError, match=r"--defence: got 'nope'; allowed: calibrated"):
         StressConfig(defence="nope")
+
+
+def test_safe_defence_hands_the_filter_the_defenders_velocities_for_its_lookahead():
+    """With ``lookahead`` > 0 the filter gets the defenders' velocities, the differences of their
+    positions over the control period (none on the first frame); without it, none."""
+    from controllers.command import State
+
+    scene = scene_from_dict(tiny_scene())
+    seen = []
+    for la in (0.25, 0.0):
+        d = SafeDefence(make_defence("static", scene, Params()), scene.rink, Params(),
+                        safety=SafetyParams(lookahead=la), fps=scene.fps)
+        plain = d.filter.filter
+
+        def spy(*a, def_vel=None, _plain=plain, **k):
+            seen.append(None if def_vel is None else np.array(def_vel))
+            return _plain(*a, def_vel=def_vel, **k)
+
+        d.filter.filter = spy  # type: ignore[method-assign]
+        x0 = np.array([[10.0, 10.0], [12.0, 14.0], [20.0, 5.0], [5.0, 20.0]])
+        step = np.array([[0.1, 0.0], [0.0, -0.05], [0.02, 0.02], [0.0, 0.0]])
+        for k in range(3):
+            d.command(State(x0 + k * step, np.zeros((0, 2)), np.zeros((0, 2))))
+    assert seen[0] is None and seen[3:] == [None, None, None]
+    for v in seen[1:3]:
+        np.testing.assert_allclose(v, step * scene.fps, rtol=1e-12)
