@@ -70,8 +70,9 @@ class SafeDefence:
             if self._prev is not None and self._prev.shape == x.shape:
                 vel = (x - self._prev) / self.dt
             self._prev = x.copy()
+        extra = {} if vel is None else {"def_vel": vel}  # (a filter without lookahead: none)
         res = self.filter.filter(state.defenders, state.attackers, state.attacker_vel,
-                                 state.puck_holder, cmd.u, cmd.target, def_vel=vel)
+                                 state.puck_holder, cmd.u, cmd.target, **extra)
         self.last_result = res
         u = np.array(res.u, dtype=float)
         u.setflags(write=False)
