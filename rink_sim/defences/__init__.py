@@ -61,7 +61,7 @@ def register_defence(name: str, factory: Factory, help: str, safety: bool = Fals
     (:class:`WorldParams` fields) the defence runs with unless the user set them
     (:func:`defence_world`); ``safety_defaults``: :class:`~controllers.safety.SafetyParams`
     fields of its safety QP (:func:`defence_safety`)."""
-    from controllers.safety import SafetyParams
+    from controllers.safety_types import SafetyParams
 
     wd: dict[str, Any] = dict(world_defaults or {})
     WorldParams(**wd)  # a bad default fails here, at registration
@@ -73,7 +73,7 @@ def register_defence(name: str, factory: Factory, help: str, safety: bool = Fals
 def defence_safety(name: str) -> Any:
     """The :class:`~controllers.safety.SafetyParams` of ``name``'s safety QP (its registered
     ``safety_defaults`` over the defaults; the defaults for an unknown name)."""
-    from controllers.safety import SafetyParams
+    from controllers.safety_types import SafetyParams
 
     entry = DEFENCES.get(name)
     return SafetyParams(**dict(entry.safety_defaults if entry is not None else {}))
