@@ -17,7 +17,8 @@ The model (``formation_model/2``, a small JSON; the default one ships in
   slots move continuously as the centroid crosses the middle (the fit solves the same rows). The
   model's inputs may also keep absent attackers in memory and low-pass the puck (off in the
   shipped model: both raised the held-out error). More defenders than slots: the
-  extra ones stand half way between the slots' mean and the goal point.
+  extra ones stand half way between the slots' mean and the goal point, side by side
+  (:func:`extend`).
 * **policy** (:class:`CalibratedDefence`): defenders are assigned to slots (optimal assignment;
   the previous assignment is kept unless the new one is shorter by more than ``hyst`` metres in
   total) and skate with ``u = kp·(t − x) + kv·ṫ``, clipped to the physics' ``vmax``. With
@@ -224,12 +225,26 @@ def load_model(path: str | Path | None = None) -> FormationModel:
     return FormationModel.from_dict(data, f"--model {str(p)!r}")
 
 
+EXTRA_SPACING = 1.5
+"""Distance [m] between the extra defenders' targets (more defenders than slots, beyond one)."""
+
+
 def extend(slots: np.ndarray, n: int, goal: np.ndarray) -> np.ndarray:
-    """``n`` target points from the K slots (the first n, or extra ones near the goal)."""
+    """``n`` target points from the K slots: the first n, or the K slots and the extra ones.
+
+    The first extra stands half way between the slots' mean and the goal point; further extras
+    stand beside it on the line across the goal (y), :data:`EXTRA_SPACING` apart and centred on
+    that point, so that no two defenders are sent to the same place.
+    """
     if n <= len(slots):
         return slots[:n]
-    extra = 0.5 * (slots.mean(0) + goal)
-    return np.vstack([slots] + [extra[None]] * (n - len(slots)))
+    centre = 0.5 * (slots.mean(0) + goal)
+    e = n - len(slots)
+    if e == 1:
+        return np.vstack([slots, centre[None]])
+    offsets = (np.arange(e) - 0.5 * (e - 1)) * EXTRA_SPACING
+    extra = np.column_stack([np.full(e, centre[0]), centre[1] + offsets])
+    return np.vstack([slots, extra])
 
 
 def puck_point(puck_track: np.ndarray | None, k: int, state: State) -> np.ndarray | None:

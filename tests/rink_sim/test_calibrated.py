@@ -274,3 +274,20 @@ def test_calibrate_cv_placed_prints_the_folds_and_writes_the_model(tmp_path, cap
     assert not out.with_suffix(".cv.png").exists()
     assert main(["calibrate", "--scenes", files[0], "--cv", "placed", "-o", str(out)]) == 2
     assert "--cv placed: the scenes hold 1 game(s) ('ga'); need >= 2" in capsys.readouterr().err
+
+
+def test_extra_defenders_get_distinct_targets_by_hand():
+    """Up to K slots the slots themselves; one extra half way between the slots' mean and the goal
+    point; more extras side by side across the goal, EXTRA_SPACING apart, centred there."""
+    from rink_sim.defences.calibrated import EXTRA_SPACING, extend
+
+    slots = np.array([[10.0, 10.0], [10.0, 20.0], [20.0, 10.0], [20.0, 20.0]])  # mean (15, 15)
+    goal = np.array([3.0, 15.0])
+    np.testing.assert_array_equal(extend(slots, 3, goal), slots[:3])
+    np.testing.assert_array_equal(extend(slots, 5, goal)[4], [9.0, 15.0])
+    got = extend(slots, 7, goal)
+    np.testing.assert_array_equal(got[:4], slots)
+    s = EXTRA_SPACING
+    np.testing.assert_allclose(got[4:], [[9.0, 15.0 - s], [9.0, 15.0], [9.0, 15.0 + s]])
+    d = np.hypot(*(got[:, None] - got[None]).transpose(2, 0, 1))
+    assert d[np.triu_indices(7, 1)].min() >= s - 1e-12
