@@ -175,7 +175,7 @@ CALIBRATED_SAFETY = {"alpha": 1.0, "alpha_attackers": 2.0, "lookahead": 0.25}
 """The calibrated defence's safety QP: the boards, goal frames and team-mates at the damped
 ``ḣ ≥ −1·h`` (α·τ = 1/4 with the physics' τ = 0.25 s), the attackers at ``ḣ ≥ −2·h`` so that
 marking is not slowed, and every row on the positions one τ ahead, ``x + 0.25·v`` (which the force
-controller's lag makes move at exactly the command). In 1000 stress seeds: 5 defender–defender
+controller's lag makes move at exactly the command). In 1000 stress seeds: 2 defender–defender
 and 0 board contacts no attacker pushed (13 and 5 without the lookahead; 2/s everywhere: 37 and 8
 in only 100 seeds); docs/safety.md, "The calibrated defence's gains and lookahead"."""
 
