@@ -12,7 +12,6 @@ formation model's own held-out error (its slots placed), without any rollout.
 
 from __future__ import annotations
 
-import dataclasses
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -24,7 +23,7 @@ from controllers.params import Params
 from rink_sim.calibrate.coach import Deviations
 from rink_sim.calibrate.fit import defence_factory, fit_model, placed, tune_policy, windows_of
 from rink_sim.calibrate.windows import rollout, rollout_positions
-from rink_sim.defences import defence_safety, defence_world
+from rink_sim.defences import behind_safety, defence_world
 from rink_sim.defences.calibrated import FormationModel
 from rink_sim.dist.engine import Engine
 from rink_sim.sim.scene import Scene
@@ -53,14 +52,12 @@ def fit_fold(train: Sequence[Scene], budget: int, engine: Engine | None,
 
 
 def calibrated_maker(model: FormationModel) -> Callable[..., Any]:
-    from rink_sim.defences.safe import SafeDefence
-
+    """``model`` as the calibrated defence, behind its safety QP exactly as
+    ``make_defence("calibrated")`` puts it there (:func:`rink_sim.defences.behind_safety`)."""
     inner = defence_factory(model)
 
     def make(scene: Scene, params: Params, world: Any) -> Any:
-        qp = dataclasses.replace(params, vmax=world.vmax)  # as make_defence("calibrated")
-        return SafeDefence(inner(scene, params, world), scene.rink, qp, world,
-                           defence_safety("calibrated"), fps=scene.fps)
+        return behind_safety("calibrated", inner(scene, params, world), scene, params, world)
     return make
 
 

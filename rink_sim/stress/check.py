@@ -43,7 +43,6 @@ from rink_sim.defences import (
     make_defence,
 )
 from rink_sim.defences.safe import SafeDefence
-from rink_sim.sim.defence import PaperDefence
 from rink_sim.sim.simulation import Simulation
 from rink_sim.sim.skater_world import SkaterWorld
 from rink_sim.sim.world import World, WorldParams
@@ -316,8 +315,7 @@ def run_case(case: StressCase, world_params: WorldParams | None = None,
     spec = DefenceSpec(defence, safety=False)
     wp = defence_world(spec, world_params if world_params is not None else WorldParams())
     assert wp is not None
-    base = (PaperDefence(scene.rink, case.params) if defence == "paper"
-            else make_defence(spec, scene, case.params, wp))
+    base = make_defence(spec, scene, case.params, wp)
     if safety is not None:
         base = behind_safety(defence, base, scene, case.params, wp, safety)
     safe = base if isinstance(base, SafeDefence) else None
