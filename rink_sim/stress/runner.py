@@ -47,7 +47,8 @@ class StressConfig:
     ``skater``."""
     defence: str = "paper"
     """The registered defence under test (``--defence``), with its own physics defaults and, with
-    ``safety``, its own safety-QP settings (the calibrated one: vmax 7 m/s, α = 2)."""
+    ``safety``, its own safety-QP settings (the calibrated one: vmax 7 m/s, attackers at α = 2,
+    rows 0.25 s ahead)."""
 
     def __post_init__(self) -> None:
         checks = (
