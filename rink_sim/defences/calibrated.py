@@ -143,18 +143,8 @@ class FormationModel:
                              f"({N_FEAT},) with sd > 0")
         if not (np.all(np.isfinite(self.W)) and np.all(np.isfinite(self.mu))):
             raise ValueError("W, mu: must be finite")
-        self.policy = {**DEFAULT_POLICY, **(policy or {})}
-        bad = sorted(set(self.policy) - set(DEFAULT_POLICY))
-        if bad:
-            raise ValueError(f"policy: unknown key {bad[0]!r}; allowed {sorted(DEFAULT_POLICY)}")
-        if any(not np.isfinite(v) or v < 0 for v in self.policy.values()):
-            raise ValueError(f"policy: {self.policy}; allowed finite values >= 0")
-        self.inputs = {**DEFAULT_INPUTS, **(inputs or {})}
-        bad = sorted(set(self.inputs) - set(DEFAULT_INPUTS))
-        if bad:
-            raise ValueError(f"inputs: unknown key {bad[0]!r}; allowed {sorted(DEFAULT_INPUTS)}")
-        if any(not np.isfinite(v) or v < 0 for v in self.inputs.values()):
-            raise ValueError(f"inputs: {self.inputs}; allowed finite values >= 0")
+        self.policy = _settings("policy", policy, DEFAULT_POLICY)
+        self.inputs = _settings("inputs", inputs, DEFAULT_INPUTS)
         self.provenance = provenance
         self.info = dict(info or {})
 
@@ -223,6 +213,19 @@ def load_model(path: str | Path | None = None) -> FormationModel:
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise ConfigError(f"--model {str(p)!r}: not valid JSON ({e})") from None
     return FormationModel.from_dict(data, f"--model {str(p)!r}")
+
+
+def _settings(name: str, given: dict[str, float] | None, defaults: dict[str, float]
+              ) -> dict[str, float]:
+    """``given`` over ``defaults``; raises ValueError on an unknown key or a value that is not
+    finite and >= 0 (the message names the block ``name``)."""
+    out = {**defaults, **(given or {})}
+    bad = sorted(set(out) - set(defaults))
+    if bad:
+        raise ValueError(f"{name}: unknown key {bad[0]!r}; allowed {sorted(defaults)}")
+    if any(not np.isfinite(v) or v < 0 for v in out.values()):
+        raise ValueError(f"{name}: {out}; allowed finite values >= 0")
+    return out
 
 
 EXTRA_SPACING = 1.5
