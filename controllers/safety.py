@@ -41,6 +41,7 @@ import math
 
 import numpy as np
 
+from controllers import safety_brake as sbk
 from controllers import safety_builder as sb
 from controllers import safety_rows as sr
 from controllers import safety_solve as ss
@@ -162,7 +163,8 @@ class SafetyFilter:
 
     def filter(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder: int | None,
                u_nom: np.ndarray, target: np.ndarray | None = None,
-               force_qp: bool = False, def_vel: np.ndarray | None = None) -> SafetyResult:
+               force_qp: bool = False, def_vel: np.ndarray | None = None,
+               extra_rows: list[tuple[np.ndarray, ...]] | None = None) -> SafetyResult:
         """The safe command for one frame.
 
         Args:
@@ -173,8 +175,13 @@ class SafetyFilter:
             force_qp: solve the QP even when ``u_nom`` is already safe (tests).
             def_vel: (n, 2) the defenders' velocities; with ``SafetyParams.lookahead`` L > 0
                 the rows are those of the predicted positions ``x + L·def_vel`` and
-                ``att + L·vel`` (ignored when None or L = 0).
+                ``att + L·vel`` (ignored when None or L = 0); with
+                ``SafetyParams.brake_accel`` > 0 they also feed the braking rows
+                (:func:`controllers.safety_brake.brake_filter`, which passes ``extra_rows``:
+                row columns appended to the frame's rows).
         """
+        if extra_rows is None and self.safety.brake_accel > 0 and def_vel is not None:
+            return sbk.brake_filter(self, x, att, vel, holder, u_nom, target, force_qp, def_vel)
         la = self.safety.lookahead
         if la > 0 and def_vel is not None:
             x = x + la * np.asarray(def_vel, dtype=float)
@@ -187,13 +194,15 @@ class SafetyFilter:
         fast = np.hypot(un[:, 0], un[:, 1]) > vmax * (1.0 + 1e-12)
         any_fast = bool(fast.any())
         # the screen is a shortcut to the same answer; after a QP frame, the rows are needed
-        if not force_qp and not self._after_qp and not any_fast and self.already_safe(
-                x, att, vel, un):
+        if not force_qp and not self._after_qp and not any_fast and not extra_rows and \
+                self.already_safe(x, att, vel, un):
             tol, ul = self.safety.tol, un.tolist()
             if not any(bh - (ax * ul[i][0] + ay * ul[i][1]) > tol
                        for i, ax, ay, bh in self._builder.passcut(x, att, vel, tgt, holder)):
                 return SafetyResult(un, False, False, None, np.zeros(0), _NONE)
         rows = self.rows(x, att, vel, holder, tgt)
+        if extra_rows:
+            rows = sbk.stack(rows, extra_rows, n)
         r0 = rows.b - rows.lhs(un)
         bad = r0 > self.safety.tol
         if not force_qp and not any_fast and not bad.any():

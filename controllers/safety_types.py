@@ -38,6 +38,14 @@ class SafetyParams:
             ``v̇ = (u − v)/τ``, so ``p = x + τ·v`` moves exactly at ``ṗ = u``: L = τ makes the
             single-integrator rows exact for the lagged body (while the force is unsaturated).
             0 (the default): the rows on the positions themselves, as the issue's QP writes them.
+        brake_accel: A [m/s²]; > 0 adds the braking-aware defender–defender rows of
+            :mod:`controllers.safety_brake` (the double-integrator barrier
+            ``h = √(2A(d − D_s)) + e·Δv``: braking at the relative deceleration A stops a pair
+            before it closes to ``D_s``) for the pairs whose barrier the commands' real
+            accelerations break, with their defenders' tracking polygons. Needs the defenders'
+            velocities (:meth:`SafetyFilter.filter`'s ``def_vel``). 0 (the default): off.
+        tau, a_max: the force controller's time constant [s] and acceleration bound [m/s²] those
+            rows model (:class:`rink_sim.defences.safe.SafeDefence` sets the physics').
     """
 
     radius: float = 0.4
@@ -57,9 +65,12 @@ class SafetyParams:
     warm_start: bool = True
     tol: float = 1e-6
     lookahead: float = 0.0
+    brake_accel: float = 0.0
+    tau: float = 0.25
+    a_max: float = 4.0
 
     def __post_init__(self) -> None:
-        for name in ("radius", "alpha", "weight_boards", "weight_defenders", "weight_attackers",
+        for name in ("radius", "alpha", "tau", "a_max", "weight_boards", "weight_defenders", "weight_attackers",
                      "weight_passcut", "slack_quadratic", "tol", "post_radius"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (
@@ -79,6 +90,11 @@ class SafetyParams:
         if isinstance(la, bool) or not isinstance(la, int | float) or not (
                 math.isfinite(la) and 0 <= la <= 2):
             raise ValueError(f"SafetyParams.lookahead: got {la!r}; allowed a number in [0, 2] s")
+        ba = self.brake_accel
+        if isinstance(ba, bool) or not isinstance(ba, int | float) or not (
+                math.isfinite(ba) and 0 <= ba <= 100):
+            raise ValueError(f"SafetyParams.brake_accel: got {ba!r}; allowed a number in "
+                             "[0, 100] m/s² (0: off)")
         for name in ("margin_defenders", "margin_attackers", "margin_boards"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (

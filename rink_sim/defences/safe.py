@@ -49,13 +49,15 @@ class SafeDefence:
         self.name = f"{inner.name}+safety"
         self.filter = SafetyFilter(
             replace(params, vmax=min(params.vmax, wp.vmax)),
-            replace(sp, radius=wp.radius, post_radius=wp.goal_post_radius),
+            replace(sp, radius=wp.radius, post_radius=wp.goal_post_radius, tau=wp.tau,
+                    a_max=wp.a_max),
             rink.outline, goal_frame_segments(rink))
         self.last_result: SafetyResult | None = None
         self._false: dict[int, np.ndarray] = {}
         self.dt = None if fps is None else 1.0 / float(fps)
         """The control period [s]: with ``SafetyParams.lookahead`` the defenders' velocities are
-        the differences of their positions over it (None: no velocity, no lookahead)."""
+        the differences of their positions over it (None: no velocity, no lookahead); so are those
+        of ``SafetyParams.brake_accel``'s braking rows."""
         self._prev: np.ndarray | None = None
 
     @property
@@ -65,7 +67,8 @@ class SafeDefence:
     def command(self, state: State) -> Command:
         cmd = self.inner.command(state)
         vel = None
-        if self.dt is not None and self.filter.safety.lookahead > 0:
+        sp = self.filter.safety
+        if self.dt is not None and (sp.lookahead > 0 or sp.brake_accel > 0):
             x = np.asarray(state.defenders, dtype=float)
             if self._prev is not None and self._prev.shape == x.shape:
                 vel = (x - self._prev) / self.dt
