@@ -164,7 +164,7 @@ class SafetyFilter:
     def filter(self, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder: int | None,
                u_nom: np.ndarray, target: np.ndarray | None = None,
                force_qp: bool = False, def_vel: np.ndarray | None = None,
-               extra_rows: list[tuple[np.ndarray, ...]] | None = None) -> SafetyResult:
+               extra_rows: sbk.ExtraRows | None = None) -> SafetyResult:
         """The safe command for one frame.
 
         Args:
@@ -177,8 +177,8 @@ class SafetyFilter:
                 the rows are those of the predicted positions ``x + L·def_vel`` and
                 ``att + L·vel`` (ignored when None or L = 0); with
                 ``SafetyParams.brake_accel`` > 0 they also feed the braking rows
-                (:func:`controllers.safety_brake.brake_filter`, which passes ``extra_rows``:
-                row columns appended to the frame's rows).
+                (:func:`controllers.safety_brake.brake_filter`, which passes ``extra_rows``,
+                the rows it adds to the frame's).
         """
         if extra_rows is None and self.safety.brake_accel > 0 and def_vel is not None:
             return sbk.brake_filter(self, x, att, vel, holder, u_nom, target, force_qp, def_vel)
@@ -202,7 +202,7 @@ class SafetyFilter:
                 return SafetyResult(un, False, False, None, np.zeros(0), _NONE)
         rows = self.rows(x, att, vel, holder, tgt)
         if extra_rows:
-            rows = sbk.stack(rows, extra_rows, n)
+            rows = extra_rows(rows, n)
         r0 = rows.b - rows.lhs(un)
         bad = r0 > self.safety.tol
         if not force_qp and not any_fast and not bad.any():

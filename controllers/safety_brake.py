@@ -20,9 +20,11 @@ QP), inside which the force controller does not saturate. :func:`brake_filter` w
    would really give the command (:func:`saturated`): first the defence's command, then the QP's
    answer (constraint generation: a pair the QP's answer breaks is added and the QP solved again,
    at most :data:`ROUNDS` times);
-2. its row and its two defenders' tracking polygons are appended to the frame's rows (the same
-   slack weight as the defender–defender rows, ``Kind.DEFENDERS``), and the frame is solved by the
-   filter as usual. A frame where no pair fails is the filter's frame without this option.
+2. its row replaces the pair's single-integrator row (which asks for velocity changes no bounded
+   force gives, and would fight the polygons), its two defenders' tracking polygons are appended
+   (all with the defender–defender rows' slack weight, ``Kind.DEFENDERS``), and the frame is
+   solved by the filter as usual. A frame where no pair fails is the filter's frame without this
+   option.
 
 The class-K gain γ is the defender–defender rows' (``SafetyParams.gains[1]``), the separation
 ``D_s = 2r + margin_defenders`` theirs; the rows use the defenders' own positions and velocities
@@ -35,6 +37,7 @@ from __future__ import annotations
 
 import copy
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -50,7 +53,8 @@ SIDES = 8
 ROUNDS = 3
 """Most QP solves per frame (constraint generation over the pairs)."""
 NEAR = 0.01
-"""Below ``d − D_s = NEAR`` [m] the barrier is evaluated at ``NEAR`` (its root is singular at 0)."""
+"""Below ``d − D_s = NEAR`` [m] the barrier's root is continued by its tangent
+(:func:`brake_barrier`; the root is singular at 0)."""
 _ANGLES = 2.0 * math.pi * np.arange(SIDES) / SIDES
 _NORMALS = np.column_stack([np.cos(_ANGLES), np.sin(_ANGLES)])
 _APOTHEM = math.cos(math.pi / SIDES)
@@ -74,19 +78,27 @@ def brake_barrier(dp: np.ndarray, dv: np.ndarray, gap: float, accel: float
 
         ḣ = A (e·Δv) / √(2A(d − D_s)) + (‖Δv‖² − (e·Δv)²)/d + e·Δa = q + e·Δa,
 
-    the second term being the tangential speed squared over d (turning away helps). For
-    ``d − D_s < NEAR`` the root and its derivative are taken at ``NEAR`` (the rows then ask the
-    pair to separate at once); a zero ``Δp`` uses ``e = (1, 0)``.
+    the second term being the tangential speed squared over d (turning away helps). The root
+    ``ρ(y) = √(2Ay)``, ``y = d − D_s``, is singular at 0 and undefined below; under ``y = NEAR``
+    it is continued by its tangent, ``ρ(N) + ρ'(N)(y − N)`` with ``ρ'(N) = A/ρ(N)`` (C¹, and
+    zero at ``y = −NEAR``: the safe set ``h ≥ 0`` then ends ``NEAR`` inside ``D_s``, and a
+    pair already closer is asked to separate at a speed growing with the overlap); ``q`` uses
+    ``ρ'`` in place of ``A/√(2Ay)``. A zero ``Δp`` uses ``e = (1, 0)``.
     """
     dist = np.hypot(dp[:, 0], dp[:, 1])
     safe = np.where(dist > 0.0, dist, 1.0)
     e = dp / safe[:, None]
     e[dist == 0.0] = (1.0, 0.0)
-    root = np.sqrt(2.0 * accel * np.maximum(dist - gap, NEAR))
+    y = dist - gap
+    root = np.sqrt(2.0 * accel * np.maximum(y, NEAR))
+    slope = accel / root  # ρ'(y) = A / ρ(y), constant below NEAR
+    low = y < NEAR
+    if low.any():
+        root = np.where(low, root + slope * (y - NEAR), root)
     ev = e[:, 0] * dv[:, 0] + e[:, 1] * dv[:, 1]
     tangential = np.maximum(dv[:, 0] ** 2 + dv[:, 1] ** 2 - ev * ev, 0.0)
     h = root + ev
-    q = accel * ev / root + tangential / np.maximum(dist, 1e-12)
+    q = slope * ev + tangential / np.maximum(dist, 1e-12)
     return h, q, e
 
 
@@ -146,9 +158,21 @@ def failing_pairs(x: np.ndarray, v: np.ndarray, u: np.ndarray, gap: float, accel
     return np.column_stack([i[bad], j[bad]]).astype(np.intp)
 
 
-def stack(rows: Rows, parts: list[tuple[np.ndarray, ...]], n: int) -> Rows:
+def stack(rows: Rows, parts: list[tuple[np.ndarray, ...]], n: int,
+          replaced: np.ndarray | None = None) -> Rows:
     """``rows`` (with ``dense``) followed by the row columns ``parts``, with their dense matrix
-    over the stacked command of n defenders, keys and bit masks."""
+    over the stacked command of n defenders, keys and bit masks; ``replaced`` (n, n) bool: the
+    pairs ``i < j`` whose single-integrator rows (``Kind.DEFENDERS``, tag −1) are left out."""
+    if replaced is not None and len(rows):
+        pair = (rows.kind == int(Kind.DEFENDERS)) & (rows.tag == -1) & (rows.i2 >= 0)
+        drop = np.zeros(len(rows), dtype=bool)
+        drop[pair] = replaced[rows.i1[pair], rows.i2[pair]]
+        if drop.any():
+            keep = np.flatnonzero(~drop)
+            rows = Rows(rows.i1[keep], rows.i2[keep], rows.a1[keep], rows.a2[keep],
+                        rows.b[keep], rows.kind[keep], rows.tag[keep],
+                        None if rows.dense is None else rows.dense[keep], rows.keys()[keep],
+                        None if rows.bits is None else rows.bits[keep])
     cols = [np.concatenate([p[c] for p in parts]) for c in range(7)]
     i1, i2, a1, a2, b, kind, tag = cols
     i1, i2, kind, tag = (c.astype(np.intp) for c in (i1, i2, kind, tag))
@@ -167,6 +191,22 @@ def stack(rows: Rows, parts: list[tuple[np.ndarray, ...]], n: int) -> Rows:
                 None if rows.dense is None else np.concatenate([rows.dense, dense]),
                 np.concatenate([rows.keys(), key]),
                 None if rows.bits is None or n >= 63 else np.concatenate([rows.bits, bits]))
+
+
+@dataclass(frozen=True, eq=False)
+class ExtraRows:
+    """Rows a frame adds to the filter's (``SafetyFilter.filter(…, extra_rows=…)``): the row
+    columns ``parts`` and the pairs whose single-integrator rows they replace (``replaced``,
+    (n, n) bool over ``i < j``, or None). False when there is nothing to add."""
+
+    parts: list[tuple[np.ndarray, ...]]
+    replaced: np.ndarray | None = None
+
+    def __bool__(self) -> bool:
+        return bool(self.parts)
+
+    def __call__(self, rows: Rows, n: int) -> Rows:
+        return stack(rows, self.parts, n, self.replaced)
 
 
 def brake_filter(f: SafetyFilter, x: np.ndarray, att: np.ndarray, vel: np.ndarray,
@@ -192,12 +232,12 @@ def brake_filter(f: SafetyFilter, x: np.ndarray, att: np.ndarray, vel: np.ndarra
         if res is not None and len(new) == 0:
             break
         chosen[new[:, 0], new[:, 1]] = True
-        extra: list[tuple[np.ndarray, ...]] = []
-        if chosen.any():
+        extra = ExtraRows([])
+        if chosen.any():  # the pairs' braking rows replace their single-integrator rows
             pairs = np.argwhere(chosen)
             who = np.flatnonzero(chosen.any(axis=0) | chosen.any(axis=1))
-            extra = [brake_rows(x0, v, pairs, gap, s.brake_accel, gamma, s.tau),
-                     track_rows(v, who, s.tau * s.a_max)]
+            extra = ExtraRows([brake_rows(x0, v, pairs, gap, s.brake_accel, gamma, s.tau),
+                               track_rows(v, who, s.tau * s.a_max)], chosen.copy())
         if saved is not None:  # solve again: count the frame once
             f.stats = copy.deepcopy(saved)
         saved = copy.deepcopy(f.stats)
