@@ -70,8 +70,8 @@ class SafetyParams:
     a_max: float = 4.0
 
     def __post_init__(self) -> None:
-        for name in ("radius", "alpha", "tau", "a_max", "weight_boards", "weight_defenders", "weight_attackers",
-                     "weight_passcut", "slack_quadratic", "tol", "post_radius"):
+        for name in ("radius", "alpha", "tau", "a_max", "weight_boards", "weight_defenders",
+                     "weight_attackers", "weight_passcut", "slack_quadratic", "tol", "post_radius"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not (
                     math.isfinite(v) and v > 0):

@@ -203,6 +203,24 @@ def test_stress_runs_the_calibrated_defence_with_its_own_physics_and_qp():
     assert not off.safety and not off.violations
 
 
+@pytest.mark.parametrize("seed", [394, 410])
+def test_braking_rows_remove_the_calibrated_defences_last_team_mate_contacts(seed):
+    """Stress seeds 394 and 410 (docs/safety.md): with the single-integrator rows alone (on the
+    lookahead's predicted positions) two team-mates touch, no attacker near: the forces are
+    saturated (394: both defenders accelerate at a_max in nearly the same direction while the
+    QP's commands differ; 410: one closes at 3.7 m/s on a team-mate starting from rest, braking
+    too late). With ``brake_accel`` (controllers/safety_brake.py) neither contact happens."""
+    from dataclasses import replace
+
+    case = generate(seed, 10, 4.0)
+    sp = replace(defence_safety("calibrated"), brake_accel=0.0)
+    before = run_case(case, safety=sp, defence="calibrated")
+    assert before.contacts_defenders == 1 and not before.violations
+    after = run_case(case, safety=replace(sp, brake_accel=4.4), defence="calibrated")
+    assert after.contacts_defenders == 0 and after.contacts_boards == 0
+    assert after.safety_failures == 0 and not after.violations
+
+
 def test_stress_defence_flag_reaches_the_runs_and_a_bad_name_is_refused(capsys):
     from rink_sim.errors import ConfigError
     from rink_sim.stress.runner import StressConfig
