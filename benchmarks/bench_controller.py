@@ -205,9 +205,10 @@ def _bench_safety(args: argparse.Namespace) -> None:
         for k, v in cold.items()))
     for k in names:
         st = defs[k].filter.stats  # type: ignore[attr-defined]
+        dual = getattr(st, "dual", 0)  # (a baseline checkout may predate the dual method)
         print(f"  {k}: solves {st.solves} of {st.frames} frames, failures {st.failures}, by "
-              f"the warm-started active-set solve {st.active_set}, by piqp "
-              f"{st.solves - st.active_set}")
+              f"the warm-started active-set solve {st.active_set}, by the dual method from a "
+              f"cold start {dual}, by piqp {st.solves - st.active_set - dual}")
 
 
 if __name__ == "__main__":

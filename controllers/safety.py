@@ -41,10 +41,12 @@ import math
 
 import numpy as np
 
+from controllers import safety_active as sa
 from controllers import safety_builder as sb
+from controllers import safety_frame, safety_jit
 from controllers import safety_rows as sr
 from controllers import safety_solve as ss
-from controllers.cbf import _APOTHEM, _NORMALS
+from controllers.cbf import _NORMALS
 from controllers.params import Params
 from controllers.safety_types import SafetyParams as SafetyParams  # re-exported
 from controllers.safety_types import SafetyResult as SafetyResult
@@ -95,6 +97,7 @@ class SafetyFilter:
         self.segments = seg
         self.stats = SafetyStats()
         self._weights = self.safety.weights()
+        self._gains = np.array(self.safety.gains)
         self._after_qp = False
         self._warm: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         self._warm_masks: tuple[tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray,
@@ -127,6 +130,11 @@ class SafetyFilter:
         alpha, alpha_d, alpha_a = s.gains
         r = s.radius
         cb = r + s.margin_boards
+        if safety_jit.ENABLED:
+            return bool(safety_jit.screen(
+                x, un, att, vel, self.normals, self._offsets, self._seg_a, self._seg_e,
+                self._seg_inv, cb, self._seg_clear, 2 * r + s.margin_defenders,
+                2 * r + s.margin_attackers, alpha, alpha_d, alpha_a, tol))
         if ((cb - x @ self.normals.T + self._offsets) * alpha - un @ self.normals.T > tol).any():
             return False
         x0, x1, u0, u1 = x[:, 0], x[:, 1], un[:, 0], un[:, 1]
@@ -182,6 +190,10 @@ class SafetyFilter:
         n = len(x)
         tgt = np.full(n, -1, dtype=np.intp) if target is None else np.asarray(target)
         un = np.array(u_nom, dtype=float).reshape(n, 2)
+        if safety_jit.ENABLED and self.safety.warm_start and not force_qp:
+            got = safety_frame.filter_frame(self, x, att, vel, holder, un, tgt.astype(np.intp))
+            if got is not None:  # the whole frame compiled (controllers.safety_frame)
+                return got
         self.stats.frames += 1
         vmax = self.params.vmax
         fast = np.hypot(un[:, 0], un[:, 1]) > vmax * (1.0 + 1e-12)
@@ -219,15 +231,19 @@ class SafetyFilter:
             over = speed > vmax
             u[over] *= (vmax / speed[over])[:, None]  # solver tolerance only
         slack = rows.violation(u)
+        self._count_slack(rows, slack)
+        return SafetyResult(u, True, False, rows, slack, movers)
+
+    def _count_slack(self, rows: sr.Rows, slack: np.ndarray) -> None:
+        """Add a solved frame's slack to :attr:`stats` (per row kind: the largest, and how many
+        rows needed more than ``tol``)."""
         st, tol = self.stats, self.safety.tol
         used = np.flatnonzero(slack)  # (slack ≥ 0) rows without slack change no counter
-        if len(used):
-            for kind, val in zip(rows.kind[used].tolist(), slack[used].tolist(), strict=True):
-                if val > st.slack_max[kind]:
-                    st.slack_max[kind] = val
-                if val > tol:
-                    st.slack_rows[kind] += 1
-        return SafetyResult(u, True, False, rows, slack, movers)
+        for kind, val in zip(rows.kind[used].tolist(), slack[used].tolist(), strict=True):
+            if val > st.slack_max[kind]:
+                st.slack_max[kind] = val
+            if val > tol:
+                st.slack_rows[kind] += 1
 
     def _qp_set(self, un: np.ndarray, rows: sr.Rows, slack: np.ndarray,
                 bad: np.ndarray | None = None, fast: np.ndarray | None = None) -> np.ndarray:
@@ -306,13 +322,16 @@ class SafetyFilter:
             E0, V0 = last[2], last[3]
         else:
             E0, V0 = ss.member(keys, warm[0]), ss.member(keys, warm[1])
-        if self.safety.warm_start and (E0.any() or V0.any()):  # from nothing: piqp is cheaper
-            got = ss.active_set(A, b, w, rho, u0, E0, V0)
+        if self.safety.warm_start:  # the previous frame's rows, else the dual method
+            warm_ok = bool(E0.any() or V0.any())
+            got = sa.solve(A, b, w, rho, u0, E0, V0) if warm_ok else None
+            cold = got is None
+            got = sa.solve_cold(A, b, w, rho, u0) if cold else got
             if got is not None:
-                u, E, V = got
-                self._set_warm(keys, E, V)
-                self.stats.active_set += 1
-                return u.reshape(-1, 2)
+                self._set_warm(keys, got[1], got[2])
+                self.stats.dual += cold
+                self.stats.active_set += not cold
+                return got[0].reshape(-1, 2)
         z = self._generated(un, rows, movers)
         if z is not None:
             # polish: the active-set solve from piqp's active rows gives the exact optimum
@@ -320,7 +339,7 @@ class SafetyFilter:
             r = b - A @ z.ravel()
             at = np.abs(r) <= 1e-5 * (1.0 + float(np.max(np.abs(b), initial=0.0)))
             V = (r > 0) & ~at & np.isfinite(w)
-            got = ss.active_set(A, b, w, rho, u0, at, V)
+            got = sa.solve(A, b, w, rho, u0, at, V)
             if got is not None:
                 z = got[0].reshape(-1, 2)
                 at, V = got[1], got[2]
@@ -330,7 +349,7 @@ class SafetyFilter:
     def _set_warm(self, keys: np.ndarray, E: np.ndarray, V: np.ndarray) -> None:
         """Keep the active rows (E) and the violated soft rows (V) for the next frame's start,
         by key, and as masks over this frame's keys (reused when the next frame has the same)."""
-        self._warm = (keys[E], keys[V])
+        self._warm = (np.sort(keys[E]), np.sort(keys[V]))
         self._warm_masks = (self._warm, keys.copy(), E, V)
 
     def _dense_all(self, rows: sr.Rows, n: int
@@ -359,39 +378,14 @@ class SafetyFilter:
 
     def _generated(self, un: np.ndarray, rows: sr.Rows, movers: np.ndarray
                    ) -> np.ndarray | None:
-        cap = self.params.vmax * _APOTHEM
-        u0 = un[movers]
-        edges = [self._initial_edges(u) for u in u0]
-        for attempt in range(5):
-            if attempt == 4:
-                edges = [np.arange(len(_NORMALS))] * len(u0)
-            A, b, w, _ = self.dense(rows, movers, edges)
-            z = self._call(A, b, w, u0.ravel())
-            if z is None:
-                return None
-            u = z.reshape(-1, 2)
-            over = (u @ _NORMALS.T) > cap * (1.0 + 1e-9) + 1e-12
-            if not over.any() or attempt == 4:
-                return u
-            for i in np.flatnonzero(over.any(axis=1)).tolist():
-                add = np.flatnonzero(over[i])
-                edges[i] = np.union1d(edges[i], np.concatenate([add - 1, add, add + 1])
-                                      % len(_NORMALS))
-        return None  # not reached
+        """The movers' QP by the solver of ``SafetyParams.solver``, the speed polygon's edges
+        generated as needed (:func:`controllers.safety_solve.generated`); None on failure."""
+        return ss.generated(lambda e: self.dense(rows, movers, e), un[movers],
+                            self.params.vmax, self._call)
 
     def _call(self, A: np.ndarray, b: np.ndarray, w: np.ndarray,
               u0: np.ndarray) -> np.ndarray | None:
-        rho, mode = self.safety.slack_quadratic, self.safety.solver
-        if mode == "piqp":
-            return ss.solve_piqp(A, b, w, rho, u0)
-        return ss.solve_qpsolvers(A, b, w, rho, u0, mode.removeprefix("qpsolvers:"))
-
-    def _initial_edges(self, u: np.ndarray) -> np.ndarray:
-        """The polygon edges facing a fast nominal command (±2 edges around its direction)."""
-        if math.hypot(float(u[0]), float(u[1])) < 0.5 * self.params.vmax:
-            return np.zeros(0, dtype=np.intp)
-        k = int(np.argmax(_NORMALS @ u))
-        return np.arange(k - 2, k + 3) % len(_NORMALS)
+        return ss.solve_with(A, b, w, self.safety.slack_quadratic, u0, self.safety.solver)
 
     def dense(self, rows: sr.Rows, movers: np.ndarray, edges: list[np.ndarray] | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

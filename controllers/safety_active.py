@@ -29,6 +29,8 @@ import math
 import numpy as np
 from scipy.linalg import lapack
 
+from controllers import safety_dual, safety_jit
+
 _dpotrf = lapack.dpotrf
 _dgesv = lapack.dgesv
 
@@ -173,3 +175,29 @@ def active_set(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.n
             chosen = np.append(chosen[chosen != out], c)
         E = np.unique(chosen)
     return None
+
+
+def solve(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
+          E0: np.ndarray, V0: np.ndarray, max_iter: int = 6, tol: float = 1e-9
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """:func:`active_set` by its compiled kernel (:mod:`controllers.safety_jit`) when numba is
+    there, this module's reference otherwise and on the iteration's rare least-squares swap."""
+    if safety_jit.ENABLED:
+        status, u, E, V = safety_jit.active_set(A, b, w, rho, un, E0, V0, max_iter, tol)
+        if status == 0:
+            return u, E, V
+        if status == 1:
+            return None
+    return active_set(A, b, w, rho, un, E0, V0, max_iter, tol)
+
+
+def solve_cold(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, un: np.ndarray,
+               tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The QP with no guess to start from, by the compiled dual method
+    (:mod:`controllers.safety_dual`), its answer certified by the KKT conditions through
+    :func:`solve` from its active rows; None without numba or when either step fails (the
+    caller then uses piqp)."""
+    if not safety_jit.ENABLED:
+        return None
+    status, _, E, V = safety_dual.solve(A, b, w, rho, un, 48, 400, 1e-10)
+    return solve(A, b, w, rho, un, E, V, 6, tol) if status == 0 else None

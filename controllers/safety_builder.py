@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers import cbf
+from controllers import cbf, safety_jit
 from controllers.safety_rows import Kind, Rows
 
 
@@ -46,7 +46,9 @@ class _Layout:
     ``sign2`` (R,) −1 on pair rows, 0 elsewhere (``a2 = sign2 a1``); ``diff_map`` the ±1 matrix
     taking the defenders and attackers stacked to the pair and attacker differences; the
     buffers ``bbuf`` (R,) and ``abuf`` (R, 2) the frame's b and a1 are written into (the boards'
-    a1 preset: their normals), ``aflat`` the flat view of ``abuf``."""
+    a1 preset: their normals), ``aflat`` the flat view of ``abuf``; ``i1``, ``i2``, ``tag`` the
+    first, second defender and tag columns, contiguous (for :func:`controllers.safety_jit.
+    squared_rows`)."""
 
     cols: np.ndarray
     thr: np.ndarray
@@ -61,6 +63,10 @@ class _Layout:
     bbuf: np.ndarray
     abuf: np.ndarray
     aflat: np.ndarray
+    i1: np.ndarray
+    i2: np.ndarray
+    i2d: np.ndarray
+    tag: np.ndarray
     n_board: int
     n_seg: int
     n_pair: int
@@ -135,8 +141,15 @@ class RowBuilder:
             self.seg_n2 = np.einsum("sj,sj->s", self.seg_ab, self.seg_ab)
             self.seg_tmap = np.ascontiguousarray((self.seg_ab / self.seg_n2[:, None]).T)
             self.seg_toff = np.einsum("sj,sj->s", self.seg_p, self.seg_ab) / self.seg_n2
+        # the compiled rows' segment arrays (empty without segments)
+        some = len(segments) > 0
+        self._seg_p: np.ndarray = self.seg_p if some else np.zeros((0, 2))
+        self._seg_ab: np.ndarray = self.seg_ab if some else np.zeros((0, 2))
+        self._seg_tmap: np.ndarray = self.seg_tmap if some else np.zeros((2, 0))
+        self._seg_toff: np.ndarray = self.seg_toff if some else np.zeros(0)
         b2 = 0.25 * d * d  # the pass cut's constants, as cbf's scalar row computes them
         self._pc = (d, gamma, b2, 1.0 / b2, cbf._TINY_ROW * (4.0 / d / d))
+        self._pc_arr = np.array(self._pc)
         self._idx: dict[tuple[int, int], _Layout] = {}
         self._arange = np.arange(0)
 
@@ -180,7 +193,9 @@ class RowBuilder:
         sl = slice(n * K, n * K + npt)
         got = _Layout(cols, -self.vmax * thr, g2[sl], -gain[sl] / scale[sl], -gain[sl], scale[sl],
                       div[sl], np.where(i2 >= 0, -1.0, 0.0), diff_map, aj,
-                      np.empty(len(i1)), abuf, abuf.reshape(-1), n * K, n * S, len(di), n * m)
+                      np.empty(len(i1)), abuf, abuf.reshape(-1), i1, i2,
+                      np.where(i2 >= 0, i2, n), tag, n * K, n * S,
+                      len(di), n * m)
         self._idx[(n, m)] = got
         if len(self._arange) < len(i1):
             self._arange = np.arange(len(i1))
@@ -215,42 +230,52 @@ class RowBuilder:
         L = self._layout(n, m)
         nK, nS, npd, na = L.n_board, L.n_seg, L.n_pair, L.n_att
         b, a = L.bbuf, L.abuf
-        # boards: half-planes
-        bv = b[:nK].reshape(n, len(self.board_off))
-        np.matmul(x, self.board_map, out=bv)
-        bv += self.board_off
-        # every squared-distance row at once: goal frames, defender pairs, attackers
         o = nK + nS + npd + na
-        diff = a[nK:o]
-        if S:  # the nearest point p + t (q − p), t = (x − p)·(q − p) / |q − p|² clipped
-            t = x @ self.seg_tmap
-            t -= self.seg_toff
-            np.maximum(t, 0.0, out=t)
-            np.minimum(t, 1.0, out=t)
-            np.subtract(x[:, None, :] - self.seg_p, t[..., None] * self.seg_ab,
-                        out=diff[:nS].reshape(n, S, 2))
-        np.matmul(L.diff_map, np.concatenate((x, att)) if m else x, out=diff[nS:])
-        dist = np.hypot(diff[:, 0], diff[:, 1])
-        bp = b[nK:o]
-        if dist.min(initial=np.inf) >= 1e-12:
-            # b = −α (d² − gap²) / (scale d) = (d − gap²/d) (−α / scale)
-            np.divide(L.g2, dist, out=bp)
-            np.subtract(dist, bp, out=bp)
-            bp *= L.coef
-            # a1 = e / div (div = √2 on pair rows, 1 on the others), e = diff / d
-            diff /= (dist * L.div)[:, None]
-        else:  # a zero vector: the direction (1, 0), the distance floored
-            zero = dist == 0.0
-            diff /= np.where(zero, 1.0, dist)[:, None]
-            diff[zero] = (1.0, 0.0)
-            np.multiply(dist, dist, out=bp)
-            bp -= L.g2
-            bp *= L.neg_gain
-            bp /= L.scale * np.maximum(dist, 1e-12)
-            diff /= L.div[:, None]
-        if m:  # the attackers' velocity (div = 1 there: a1 = e)
-            ev = diff[nS + npd:] * vel[L.aj]
-            bp[nS + npd:] += ev[:, 0] + ev[:, 1]
+        if safety_jit.ENABLED:  # the same rows, compiled (controllers.safety_jit)
+            safety_jit.squared_rows(
+                x, att, vel, self.board_map, self.board_off, self._seg_p, self._seg_ab,
+                self._seg_tmap, self._seg_toff, L.i1, L.i2, L.tag, L.g2, L.coef,
+                L.neg_gain, L.scale, L.div, b, a, nK, nS, npd)
+            keep, a1, a2, bk, D, npc = safety_jit.finish_rows(
+                x, att, vel, target, -1 if holder is None else holder, self._pc_arr, b, a,
+                L.thr, L.sign2, L.i1, L.i2d, o)
+            return self._pack(L, keep, a1, a2, bk, D, npc, target, n)
+        else:
+            # boards: half-planes
+            bv = b[:nK].reshape(n, len(self.board_off))
+            np.matmul(x, self.board_map, out=bv)
+            bv += self.board_off
+            # every squared-distance row at once: goal frames, defender pairs, attackers
+            diff = a[nK:o]
+            if S:  # the nearest point p + t (q − p), t = (x − p)·(q − p) / |q − p|² clipped
+                t = x @ self.seg_tmap
+                t -= self.seg_toff
+                np.maximum(t, 0.0, out=t)
+                np.minimum(t, 1.0, out=t)
+                np.subtract(x[:, None, :] - self.seg_p, t[..., None] * self.seg_ab,
+                            out=diff[:nS].reshape(n, S, 2))
+            np.matmul(L.diff_map, np.concatenate((x, att)) if m else x, out=diff[nS:])
+            dist = np.hypot(diff[:, 0], diff[:, 1])
+            bp = b[nK:o]
+            if dist.min(initial=np.inf) >= 1e-12:
+                # b = −α (d² − gap²) / (scale d) = (d − gap²/d) (−α / scale)
+                np.divide(L.g2, dist, out=bp)
+                np.subtract(dist, bp, out=bp)
+                bp *= L.coef
+                # a1 = e / div (div = √2 on pair rows, 1 on the others), e = diff / d
+                diff /= (dist * L.div)[:, None]
+            else:  # a zero vector: the direction (1, 0), the distance floored
+                zero = dist == 0.0
+                diff /= np.where(zero, 1.0, dist)[:, None]
+                diff[zero] = (1.0, 0.0)
+                np.multiply(dist, dist, out=bp)
+                bp -= L.g2
+                bp *= L.neg_gain
+                bp /= L.scale * np.maximum(dist, 1e-12)
+                diff /= L.div[:, None]
+            if m:  # the attackers' velocity (div = 1 there: a1 = e)
+                ev = diff[nS + npd:] * vel[L.aj]
+                bp[nS + npd:] += ev[:, 0] + ev[:, 1]
         # pass cut: one slot per defender, kept only when the defender has a usable row
         b[o:] = -np.inf
         npc = 0
@@ -261,20 +286,27 @@ class RowBuilder:
             b[o + di] = bh
             npc += 1
         keep = np.flatnonzero(b > L.thr)
-        cols = L.cols[keep]
-        if npc:  # the pass-cut rows' tag (their receiver) and key (a slot's has tag −1)
-            pc = cols[-npc:]
-            tag = target[pc[:, _I1]]
-            pc[:, _TAG] = tag
-            pc[:, _KEY] += tag + 1
         a1 = a[keep]
         a2 = a1 * L.sign2[keep, None]
         k = len(keep)
         # the dense rows over the stacked command: a1 at defender i1's columns, a2 at i2's
-        D = np.zeros((k, n + 1, 2))
+        D3 = np.zeros((k, n + 1, 2))
         rk = self._arange[:k]
-        D[rk, cols[:, _I1]] = a1
-        D[rk, cols[:, _I2D]] = a2
-        return Rows(cols[:, _I1], cols[:, _I2], a1, a2, b[keep], cols[:, _KIND],
-                    cols[:, _TAG], D[:, :n].reshape(k, 2 * n), cols[:, _KEY],
-                    cols[:, _BITS] if n < 63 else None)
+        D3[rk, L.i1[keep]] = a1
+        D3[rk, L.i2d[keep]] = a2
+        return self._pack(L, keep, a1, a2, b[keep], D3[:, :n].reshape(k, 2 * n), npc, target,
+                          n)
+
+    @staticmethod
+    def _pack(L: _Layout, keep: np.ndarray, a1: np.ndarray, a2: np.ndarray, b: np.ndarray,
+              D: np.ndarray, npc: int, target: np.ndarray, n: int) -> Rows:
+        """The kept rows as :class:`Rows`; the last ``npc`` are pass-cut rows, whose tag (their
+        receiver) and key (a slot's has tag −1) are the frame's."""
+        cols = L.cols[keep]
+        if npc:
+            pc = cols[-npc:]
+            tag = target[pc[:, _I1]]
+            pc[:, _TAG] = tag
+            pc[:, _KEY] += tag + 1
+        return Rows(cols[:, _I1], cols[:, _I2], a1, a2, b, cols[:, _KIND], cols[:, _TAG], D,
+                    cols[:, _KEY], cols[:, _BITS] if n < 63 else None)

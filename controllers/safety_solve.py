@@ -21,6 +21,8 @@ solver qpsolvers knows) keeps the qpsolvers path.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -229,3 +231,47 @@ def _polygon_rows(m: int, movers: np.ndarray, vmax: float) -> tuple[np.ndarray, 
             _POLY_ROWS.clear()
         _POLY_ROWS[key] = got
     return got
+
+
+def solve_with(A: np.ndarray, b: np.ndarray, w: np.ndarray, rho: float, u0: np.ndarray,
+               mode: str) -> np.ndarray | None:
+    """The QP by ``SafetyParams.solver`` ``mode``: piqp's own API, or ``qpsolvers:NAME``."""
+    if mode == "piqp":
+        return solve_piqp(A, b, w, rho, u0)
+    return solve_qpsolvers(A, b, w, rho, u0, mode.removeprefix("qpsolvers:"))
+
+
+def initial_edges(u: np.ndarray, vmax: float) -> np.ndarray:
+    """The polygon edges facing a fast nominal command (±2 edges around its direction)."""
+    if math.hypot(float(u[0]), float(u[1])) < 0.5 * vmax:
+        return np.zeros(0, dtype=np.intp)
+    k = int(np.argmax(_NORMALS @ u))
+    return np.arange(k - 2, k + 3) % len(_NORMALS)
+
+
+def generated(qp: Callable[[list[np.ndarray] | None], tuple[np.ndarray, ...]], u0: np.ndarray,
+              vmax: float, call: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+                                          np.ndarray | None]) -> np.ndarray | None:
+    """The QP ``qp(edges)`` (dense rows with the polygon edges ``edges[i]`` of each mover,
+    :func:`dense_qp`) solved with the edges added as they are needed: a solution with a subset
+    of edges that satisfies all 32 is the solution of the full QP (constraint generation).
+    ``u0`` (movers, 2) the nominal commands, ``call(A, b, w, u0)`` the solver
+    (:func:`solve_with`); None when the solver failed."""
+    cap = vmax * _APOTHEM
+    edges = [initial_edges(u, vmax) for u in u0]
+    for attempt in range(5):
+        if attempt == 4:
+            edges = [np.arange(len(_NORMALS))] * len(u0)
+        A, b, w, _ = qp(edges)
+        z = call(A, b, w, u0.ravel())
+        if z is None:
+            return None
+        u = z.reshape(-1, 2)
+        over = (u @ _NORMALS.T) > cap * (1.0 + 1e-9) + 1e-12
+        if not over.any() or attempt == 4:
+            return u
+        for i in np.flatnonzero(over.any(axis=1)).tolist():
+            add = np.flatnonzero(over[i])
+            edges[i] = np.union1d(edges[i], np.concatenate([add - 1, add, add + 1])
+                                  % len(_NORMALS))
+    return None  # not reached

@@ -102,8 +102,10 @@ class SafetyParams:
 class SafetyStats:
     """Counters of one filter's life (one run).
 
-    ``frames`` calls; ``solves`` QPs solved (the others were already safe); ``failures`` solver
-    failures (braking fallback); ``slack_max`` and ``slack_rows``, per row kind (indexed by
+    ``frames`` calls; ``solves`` QPs solved (the others were already safe): ``active_set`` of
+    them by the active set warm-started from the previous frame's, ``dual`` by the dual method
+    from a cold start, the rest by piqp; ``failures`` solver failures (braking fallback);
+    ``slack_max`` and ``slack_rows``, per row kind (indexed by
     :class:`~controllers.safety_rows.Kind`), the largest slack a solution needed [m/s] and how
     many rows needed more than ``tol``.
     """
@@ -112,6 +114,7 @@ class SafetyStats:
     solves: int = 0
     failures: int = 0
     active_set: int = 0
+    dual: int = 0
     slack_max: list[float] = field(default_factory=lambda: [0.0] * len(sr.Kind))
     slack_rows: list[int] = field(default_factory=lambda: [0] * len(sr.Kind))
 

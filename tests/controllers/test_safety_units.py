@@ -199,10 +199,12 @@ def test_qp_set_takes_whole_groups():
 
 
 def test_initial_edges_face_a_fast_command():
-    f = make()
-    assert f._initial_edges(np.array([1.0, 0.0])).tolist() == []
+    from controllers.safety_solve import initial_edges
+
+    vmax = make().params.vmax
+    assert initial_edges(np.array([1.0, 0.0]), vmax).tolist() == []
     k = int(np.argmax(_NORMALS @ np.array([0.0, 2.9])))
-    got = f._initial_edges(np.array([0.0, 2.9]))
+    got = initial_edges(np.array([0.0, 2.9]), vmax)
     assert got.tolist() == [(k + d) % 32 for d in (-2, -1, 0, 1, 2)]
 
 
