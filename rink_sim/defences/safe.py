@@ -17,6 +17,7 @@ the physics' body radii (:class:`~rink_sim.sim.world.WorldParams`).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import asdict, replace
 from typing import Any
 
@@ -29,6 +30,24 @@ from controllers.safety_rows import Kind
 from rink_sim.sim.defence import Defence
 from rink_sim.sim.rink import Rink
 from rink_sim.sim.world import WorldParams
+
+logger = logging.getLogger(__name__)
+
+
+def kernels_cached() -> bool:
+    """Whether the safety QP's compiled frame (:mod:`controllers.safety_frame`) is in numba's
+    on-disk cache for this source, so a run loads it instead of compiling it (True without
+    numba: nothing to compile)."""
+    from controllers import safety_jit
+
+    if not safety_jit.ENABLED:
+        return True
+    from controllers import safety_frame
+
+    try:  # numba's own cache index, keyed by the source file's stamp
+        return bool(safety_frame.frame._cache._cache_file._load_index())
+    except Exception:  # another numba layout: assume cached rather than warn wrongly
+        return True
 
 
 def goal_frame_segments(rink: Rink) -> np.ndarray:
@@ -47,6 +66,9 @@ class SafeDefence:
         sp = safety if safety is not None else SafetyParams()
         self.inner = inner
         self.name = f"{inner.name}+safety"
+        if not kernels_cached():
+            logger.warning("compiling the safety QP's kernels with numba: once per installation, "
+                           "20-60 s; later runs load them from the cache")
         self.filter = SafetyFilter(
             replace(params, vmax=min(params.vmax, wp.vmax)),
             replace(sp, radius=wp.radius, post_radius=wp.goal_post_radius),

@@ -160,3 +160,4 @@ def test_a_qp_beyond_the_compiled_solvers_goes_to_piqp():
 def _qp_of(f: SafetyFilter, res):
     A, b, w, _ = f.dense(res.rows, res.movers)
     return A, b, w, f.safety.slack_quadratic, np.array([1.0, 0.5])
+
