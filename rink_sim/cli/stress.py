@@ -66,7 +66,8 @@ def add_stress_parser(sub: Any) -> argparse.ArgumentParser:
     sp.add_argument("--defence", choices=defence_names(), default="paper",
                     help="the defence under test (default paper); its own physics and safety-QP "
                          "settings apply, e.g. calibrated: vmax 7 m/s, a_max 4.4 m/s², the QP's "
-                         "attacker rows at alpha 2 and every row 0.25 s ahead")
+                         "attacker rows at alpha 2, every row 0.25 s ahead and braking-aware "
+                         "team-mate rows (brake_accel 4.4)")
     sp.add_argument("--skater", choices=["auto", "disc", "skater"], default="auto",
                     help="the defenders' physics: disc (the paper's), skater (heading, strides, "
                     "edges, stop; docs/skating.md) or auto (default: the disc for the paper's "

@@ -171,13 +171,15 @@ def _calibrated(scene: Scene, params: Params, wp: WorldParams,
                              scene.puck, model or "", attacker_track=scene.attackers)
 
 
-CALIBRATED_SAFETY = {"alpha": 1.0, "alpha_attackers": 2.0, "lookahead": 0.25}
+CALIBRATED_SAFETY = {"alpha": 1.0, "alpha_attackers": 2.0, "lookahead": 0.25, "brake_accel": 4.4}
 """The calibrated defence's safety QP: the boards, goal frames and team-mates at the damped
 ``ḣ ≥ −1·h`` (α·τ = 1/4 with the physics' τ = 0.25 s), the attackers at ``ḣ ≥ −2·h`` so that
-marking is not slowed, and every row on the positions one τ ahead, ``x + 0.25·v`` (which the force
-controller's lag makes move at exactly the command). In 1000 stress seeds: 2 defender–defender
-and 0 board contacts no attacker pushed (13 and 5 without the lookahead; 2/s everywhere: 37 and 8
-in only 100 seeds); docs/safety.md, "The calibrated defence's gains and lookahead"."""
+marking is not slowed, every row on the positions one τ ahead, ``x + 0.25·v`` (which the force
+controller's lag makes move at exactly the command), and the braking-aware team-mate rows
+(:mod:`controllers.safety_brake`) budgeting a relative deceleration of 4.4 m/s², its physics'
+a_max. In 1000 stress seeds: 0 defender–defender and 0 board contacts no attacker pushed (2 and 0
+without the braking rows, 13 and 5 without the lookahead either; 2/s everywhere: 37 and 8 in only
+100 seeds); docs/safety.md, "The calibrated defence's gains and lookahead"."""
 
 
 CALIBRATED_WORLD = {"vmax": 7.0, "a_max": 4.4}

@@ -48,7 +48,7 @@ class StressConfig:
     defence: str = "paper"
     """The registered defence under test (``--defence``), with its own physics defaults and, with
     ``safety``, its own safety-QP settings (the calibrated one: vmax 7 m/s, attackers at α = 2,
-    rows 0.25 s ahead)."""
+    rows 0.25 s ahead, braking-aware team-mate rows at 4.4 m/s²)."""
 
     def __post_init__(self) -> None:
         checks = (
