@@ -288,6 +288,8 @@ def filter_frame(f: Any, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder
 
     bld = f._builder
     n = len(x)
+    if n >= 63:  # the rows' defender bit masks are int64 (the reference path has no limit)
+        return None
     L = bld._layout(n, len(att))
     sp = f.safety
     r2 = 2 * sp.radius
