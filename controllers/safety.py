@@ -24,9 +24,12 @@ few m/s), and when they cannot, the cheapest rows give way first.
 
 Solved (:mod:`controllers.safety_solve`) by an active-set iteration warm-started from the
 previous frame's active rows, which returns only a point meeting the QP's KKT conditions (the
-optimum); when it does not converge, by piqp's own API (``piqp.SparseSolver``; the module says why
-the hot path does not go through qpsolvers, ``SafetyParams(solver="qpsolvers:piqp")`` does),
-whose point the active-set iteration then polishes. What else keeps the filter fast is exact:
+optimum); without a previous frame's rows (or when that does not converge) by Goldfarb and
+Idnani's dual method from ``u_nom`` (:mod:`controllers.safety_dual`), certified the same way;
+when neither finishes, by piqp's own API (``piqp.SparseSolver``; the module says why the hot path
+does not go through qpsolvers, ``SafetyParams(solver="qpsolvers:piqp")`` does), whose point the
+active-set iteration then polishes. With numba the whole frame runs compiled
+(:mod:`controllers.safety_frame`); this module's numpy path is the reference and the fallback. What else keeps the filter fast is exact:
 when ``u_nom`` already satisfies every row (and the speed limit), it is the QP's unique optimum
 (cost 0) and no solver runs; only the connected groups of defenders holding a violated row enter
 the QP; the speed polygon's edges are added as needed. A solver error, a missing or non-finite
