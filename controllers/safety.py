@@ -29,7 +29,8 @@ Idnani's dual method from ``u_nom`` (:mod:`controllers.safety_dual`), certified 
 when neither finishes, by piqp's own API (``piqp.SparseSolver``; the module says why the hot path
 does not go through qpsolvers, ``SafetyParams(solver="qpsolvers:piqp")`` does), whose point the
 active-set iteration then polishes. With numba the whole frame runs compiled
-(:mod:`controllers.safety_frame`); this module's numpy path is the reference and the fallback. What else keeps the filter fast is exact:
+(:mod:`controllers.safety_frame`); this module's numpy path is the reference and the fallback.
+What else keeps the filter fast is exact:
 when ``u_nom`` already satisfies every row (and the speed limit), it is the QP's unique optimum
 (cost 0) and no solver runs; only the connected groups of defenders holding a violated row enter
 the QP; the speed polygon's edges are added as needed. A solver error, a missing or non-finite
