@@ -188,10 +188,12 @@ def frame(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray, h
           weights: np.ndarray, poly: np.ndarray, vmax: float, apothem: float, rho: float,
           tol: float, warm_e: np.ndarray, warm_v: np.ndarray) -> Any:
     """One frame (module docstring). Returns ``(status, u, keep, a1, a2, bk, D, npc, r,
-    movers, warm_e, warm_v)``: the status (:data:`SAFE` … :data:`FALLBACK`), the command, the
-    rows kept (as :func:`~controllers.safety_jit.finish_rows` returns them), ``r`` the rows'
-    ``b − a·u`` at u (their slack where positive; at ``u_nom`` unless solved), the movers' mask
-    and the new warm start's sorted keys (unchanged unless solved)."""
+    movers, warm_e, warm_v, slack_max, slack_rows)``: the status (:data:`SAFE` …
+    :data:`FALLBACK`), the command, the rows kept (as :func:`~controllers.safety_jit.finish_rows`
+    returns them), ``r`` the rows' ``b − a·u`` at u (their slack where positive; at ``u_nom``
+    unless solved), the movers' mask, the new warm start's sorted keys (unchanged unless
+    solved) and, per row kind, the solved frame's largest slack and its rows needing more than
+    ``tol`` (zeros unless solved)."""
     n = x.shape[0]
     fast = np.zeros(n, dtype=np.bool_)
     any_fast = False
@@ -201,6 +203,8 @@ def frame(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray, h
     z2 = np.zeros((0, 2))
     zi = np.zeros(0, dtype=np.intp)
     zb = np.zeros(n, dtype=np.bool_)
+    nk = np.zeros(weights.shape[0])  # (no slack counted: not a solved frame)
+    nc = np.zeros(weights.shape[0], dtype=np.int64)
     if not after_qp and not any_fast and screen(
             x, un, att, vel, normals, offsets, seg_a, seg_e, seg_inv, cb, seg_clear, gap_d,
             gap_a, gains[0], gains[1], gains[2], tol):
@@ -217,7 +221,7 @@ def frame(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray, h
                         ok = False
         if ok:
             return (SAFE, un.copy(), zi, z2, z2, np.zeros(0), np.zeros((0, 2 * n)), 0,
-                    np.zeros(0), zb, warm_e, warm_v)
+                    np.zeros(0), zb, warm_e, warm_v, nk, nc)
     squared_rows(x, att, vel, board_map, board_off, seg_p, seg_ab, seg_tmap, seg_toff, i1, i2,
                  tag, g2, coef, neg_gain, scale, div, b, a, n_board, n_seg, n_pair)
     o = i1.shape[0] - n
@@ -227,7 +231,7 @@ def frame(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray, h
     r = bk - np.dot(D, u0)
     bad = r > tol
     if not any_fast and not bad.any():
-        return HELD, un.copy(), keep, a1, a2, bk, D, npc, r, zb, warm_e, warm_v
+        return HELD, un.copy(), keep, a1, a2, bk, D, npc, r, zb, warm_e, warm_v, nk, nc
     kc = cols[keep]
     mov = _movers(kc[:, _BITS], kc[:, _I2], bad, fast)
     idx = np.flatnonzero(mov)
@@ -250,14 +254,17 @@ def frame(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray, h
         if E0.any() or V0.any():
             status, uq, E, V = active_set(A, bq, w, rho, um, E0, V0, 6, 1e-9)
             if status == 2:
-                return FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v
+                return (FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v,
+                        nk, nc)
         if status != 0:
             st, _, E1, V1 = dual_solve(A, bq, w, rho, um, 48, 400, 1e-10)
             if st != 0:
-                return FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v
+                return (FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v,
+                        nk, nc)
             status, uq, E, V = active_set(A, bq, w, rho, um, E1, V1, 6, 1e-9)
             if status != 0:
-                return FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v
+                return (FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v,
+                        nk, nc)
             dual = True
         # every edge must hold: a solution with a subset of them that meets all 32 is the
         # solution of the whole QP (constraint generation)
@@ -265,7 +272,8 @@ def frame(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray, h
         if not _add_edges(uq, poly, vmax * apothem, edges):
             break
     else:
-        return FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v
+        return (FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v, nk,
+                nc)
     u = un.copy()
     for t in range(nm):
         u[idx[t], 0] = uq[2 * t]
@@ -276,7 +284,16 @@ def frame(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray, h
             u[i, 0] *= vmax / sp
             u[i, 1] *= vmax / sp
     r = bk - np.dot(D, u.reshape(-1))
-    return DUAL if dual else SOLVED, u, keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v
+    # the slack counters (SafetyFilter._count_slack): per row kind the largest slack, and the
+    # rows that needed more than tol
+    smax, count = np.zeros(nk.shape[0]), np.zeros(nk.shape[0], dtype=np.int64)
+    for j in range(r.shape[0]):
+        if r[j] > 0.0:
+            kind = kc[j, _KIND]
+            smax[kind] = max(smax[kind], r[j])
+            count[kind] += r[j] > tol
+    return (DUAL if dual else SOLVED, u, keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v, smax,
+            count)
 
 
 def filter_frame(f: Any, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder: int | None,
@@ -302,7 +319,7 @@ def filter_frame(f: Any, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder
         L.cols, L.i1, L.i2, L.i2d, L.tag, L.g2, L.coef, L.neg_gain, L.scale, L.div, L.thr,
         L.sign2, L.bbuf, L.abuf, L.n_board, L.n_seg, L.n_pair, bld._pc_arr,
         f._weights, _NORMALS, f.params.vmax, _APOTHEM, sp.slack_quadratic, sp.tol, we, wv)
-    status, u, keep, a1, a2, bk, D, npc, r, mov, we, wv = out
+    status, u, keep, a1, a2, bk, D, npc, r, mov, we, wv, smax, count = out
     if status == FALLBACK:
         return None
     st = f.stats
@@ -322,5 +339,8 @@ def filter_frame(f: Any, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder
     else:
         st.active_set += 1
     f._warm = (we, wv)
-    f._count_slack(rows, slack)
+    for kind, (top, k) in enumerate(zip(smax.tolist(), count.tolist(), strict=True)):
+        if top > st.slack_max[kind]:
+            st.slack_max[kind] = top
+        st.slack_rows[kind] += k
     return SafetyResult(u, True, False, rows, slack, np.flatnonzero(mov))

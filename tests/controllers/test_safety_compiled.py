@@ -140,6 +140,7 @@ def test_the_compiled_frame_is_the_reference_filter(monkeypatch, seed):
     assert fast.stats.solves > 0 and fast.stats.active_set + fast.stats.dual > 0  # it ran
     assert fast.stats.failures == ref.stats.failures == 0
     assert fast.stats.slack_rows == ref.stats.slack_rows
+    np.testing.assert_allclose(fast.stats.slack_max, ref.stats.slack_max, atol=1e-7)
 
 
 def test_a_qp_beyond_the_compiled_solvers_goes_to_piqp():
