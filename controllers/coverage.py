@@ -19,6 +19,8 @@ sums them and ``np.bincount`` adds the runs up per defender. Nothing loops over 
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from controllers.density import DensityGrid
@@ -165,7 +167,16 @@ def cell_mass_centroid(
 def cell_mass_centroid_unchecked(
     lay: GridLayout, phi: np.ndarray, x: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`cell_mass_centroid` for validated input (finite float (n, 2) ``x``, n >= 1)."""
+    """:func:`cell_mass_centroid` for validated input (finite float (n, 2) ``x``, n >= 1).
+    Where numba is loaded already it runs compiled, to the same bits
+    (:mod:`controllers.coverage_jit`)."""
+    if "numba" in sys.modules and len(x) > 1 and phi.dtype == np.float32:
+        from controllers import coverage_jit
+
+        if coverage_jit.active():
+            got = coverage_jit.cell_mass_centroid(lay, phi, x)
+            if got is not None:
+                return got
     n, ny = len(x), lay.ny
     pre = _columns(lay)
     flat = phi.T.reshape(-1)  # column-major cells: no copy for DensityGrid.phi output
