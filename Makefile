@@ -22,8 +22,10 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# numba's compiled kernels (the safety QP's) are cached inside .venv while testing, not beside the
+# sources: the suite writes nothing into the tree
 test: $(STAMP)
-	PYTHONDONTWRITEBYTECODE=1 $(PY) -m pytest -q
+	PYTHONDONTWRITEBYTECODE=1 NUMBA_CACHE_DIR=$(abspath $(VENV))/numba-cache $(PY) -m pytest -q
 
 demo: $(STAMP)
 	$(PY) -m rink_sim run --scene finland
