@@ -201,6 +201,8 @@ class SafetyFilter:
         n = len(x)
         tgt = np.full(n, -1, dtype=np.intp) if target is None else np.asarray(target)
         un = np.array(u_nom, dtype=float).reshape(n, 2)
+        if not safety_jit.ENABLED:  # (the compiled frame checks them itself)
+            safety_frame.check_finite(x, att, vel, un)
         if safety_jit.ENABLED and self.safety.warm_start and not force_qp and not extra_rows:
             got = safety_frame.filter_frame(self, x, att, vel, holder, un, tgt.astype(np.intp))
             if got is not None:  # the whole frame compiled (controllers.safety_frame)
@@ -298,22 +300,7 @@ class SafetyFilter:
         hit = hit[:n] | fast
         if hit.all():  # every defender holds a violated row: all of them move
             return np.arange(n, dtype=np.intp)
-        seeds = np.flatnonzero(hit).tolist()
-        two = rows.i2 >= 0
-        parent = list(range(n))
-
-        def root(i: int) -> int:
-            while parent[i] != i:
-                parent[i] = parent[parent[i]]
-                i = parent[i]
-            return i
-
-        for i, j in zip(rows.i1[two].tolist(), rows.i2[two].tolist(), strict=True):
-            ri, rj = root(i), root(j)
-            if ri != rj:
-                parent[max(ri, rj)] = min(ri, rj)
-        roots = {root(i) for i in seeds}
-        return np.array([i for i in range(n) if root(i) in roots], dtype=np.intp)
+        return ss.components(n, rows.i1, rows.i2, np.flatnonzero(hit).tolist())
 
     def _solve(self, un: np.ndarray, rows: sr.Rows, movers: np.ndarray) -> np.ndarray | None:
         """The QP over the defenders ``movers`` (their rows only). First the active-set solve

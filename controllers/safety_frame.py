@@ -41,6 +41,8 @@ DUAL = 4
 """The QP was solved by the dual method from a cold start, then certified."""
 FALLBACK = 3
 """This path could not finish: the caller runs the reference path on the same frame."""
+INVALID = 5
+"""A position, velocity or command is not finite (the caller says which)."""
 
 # the integer columns of a layout's rows (controllers.safety_builder)
 _I1, _I2, _I2D, _TAG, _KIND, _KEY, _BITS = range(7)
@@ -195,16 +197,20 @@ def frame(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray, h
     solved) and, per row kind, the solved frame's largest slack and its rows needing more than
     ``tol`` (zeros unless solved)."""
     n = x.shape[0]
-    fast = np.zeros(n, dtype=np.bool_)
-    any_fast = False
-    for i in range(n):
-        fast[i] = math.hypot(un[i, 0], un[i, 1]) > vmax * (1.0 + 1e-12)
-        any_fast = any_fast or fast[i]
     z2 = np.zeros((0, 2))
     zi = np.zeros(0, dtype=np.intp)
     zb = np.zeros(n, dtype=np.bool_)
     nk = np.zeros(weights.shape[0])  # (no slack counted: not a solved frame)
     nc = np.zeros(weights.shape[0], dtype=np.int64)
+    if not (np.isfinite(x).all() and np.isfinite(att).all() and np.isfinite(vel).all()
+            and np.isfinite(un).all()):
+        return (INVALID, un.copy(), zi, z2, z2, np.zeros(0), np.zeros((0, 2 * n)), 0,
+                np.zeros(0), zb, warm_e, warm_v, nk, nc)
+    fast = np.zeros(n, dtype=np.bool_)
+    any_fast = False
+    for i in range(n):
+        fast[i] = math.hypot(un[i, 0], un[i, 1]) > vmax * (1.0 + 1e-12)
+        any_fast = any_fast or fast[i]
     if not after_qp and not any_fast and screen(
             x, un, att, vel, normals, offsets, seg_a, seg_e, seg_inv, cb, seg_clear, gap_d,
             gap_a, gains[0], gains[1], gains[2], tol):
@@ -320,6 +326,8 @@ def filter_frame(f: Any, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder
         L.sign2, L.bbuf, L.abuf, L.n_board, L.n_seg, L.n_pair, bld._pc_arr,
         f._weights, _NORMALS, f.params.vmax, _APOTHEM, sp.slack_quadratic, sp.tol, we, wv)
     status, u, keep, a1, a2, bk, D, npc, r, mov, we, wv, smax, count = out
+    if status == INVALID:
+        check_finite(x, att, vel, un)
     if status == FALLBACK:
         return None
     st = f.stats
@@ -344,3 +352,14 @@ def filter_frame(f: Any, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder
             st.slack_max[kind] = top
         st.slack_rows[kind] += k
     return SafetyResult(u, True, False, rows, slack, np.flatnonzero(mov))
+
+
+def check_finite(x: np.ndarray, att: np.ndarray, vel: np.ndarray, un: np.ndarray) -> None:
+    """Raise ValueError naming the first of the filter's inputs with a non-finite value."""
+    for name, arr in (("defender positions", x), ("attacker positions", att),
+                      ("attacker velocities", vel), ("u_nom", un)):
+        bad = np.argwhere(~np.isfinite(np.asarray(arr, dtype=float)))
+        if len(bad):
+            row = int(bad[0][0])
+            raise ValueError(f"SafetyFilter.filter: {name} row {row} is "
+                             f"{np.asarray(arr)[row].tolist()}; allowed finite numbers only")

@@ -275,3 +275,23 @@ def generated(qp: Callable[[list[np.ndarray] | None], tuple[np.ndarray, ...]], u
             edges[i] = np.union1d(edges[i], np.concatenate([add - 1, add, add + 1])
                                   % len(_NORMALS))
     return None  # not reached
+
+
+def components(n: int, i1: np.ndarray, i2: np.ndarray, seeds: list[int]) -> np.ndarray:
+    """The defenders (of n) connected to any of ``seeds`` by the pair rows ``(i1, i2)``
+    (``i2 ≥ 0``), in increasing order: a union-find over the rows."""
+    two = i2 >= 0
+    parent = list(range(n))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, j in zip(i1[two].tolist(), i2[two].tolist(), strict=True):
+        ri, rj = root(i), root(j)
+        if ri != rj:
+            parent[max(ri, rj)] = min(ri, rj)
+    roots = {root(i) for i in seeds}
+    return np.array([i for i in range(n) if root(i) in roots], dtype=np.intp)

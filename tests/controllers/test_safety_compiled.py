@@ -162,3 +162,19 @@ def _qp_of(f: SafetyFilter, res):
     A, b, w, _ = f.dense(res.rows, res.movers)
     return A, b, w, f.safety.slack_quadratic, np.array([1.0, 0.5])
 
+
+
+@pytest.mark.parametrize("where", ["defender", "attacker", "velocity", "command"])
+@pytest.mark.parametrize("enabled", [True, False])
+def test_non_finite_input_is_refused_by_name(monkeypatch, where, enabled):
+    """A NaN anywhere in the frame is a one-line error naming the input and its row, on the
+    compiled path and on the reference path alike."""
+    x, att = np.array([[5.0, 5.0], [5.5, 5.0]]), np.array([[6.0, 5.0]])
+    vel, un = np.zeros((1, 2)), np.array([[1.0, 0.0], [0.0, 0.0]])
+    {"defender": x, "attacker": att, "velocity": vel, "command": un}[where][0, 0] = np.nan
+    name = {"defender": "defender positions", "attacker": "attacker positions",
+            "velocity": "attacker velocities", "command": "u_nom"}[where]
+    monkeypatch.setattr(safety_jit, "ENABLED", enabled)
+    f = SafetyFilter(Params(), SafetyParams(), paper_outline())
+    with pytest.raises(ValueError, match=f"{name} row 0 is \\[nan, "):
+        f.filter(x, att, vel, 0, un, np.array([-1, -1]))
