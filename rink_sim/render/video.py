@@ -65,11 +65,6 @@ class Mp4Writer:
         preset: x264 speed preset. ``ultrafast`` (the default) costs the encoder least CPU, at
             about 7 MB per 24 s of 720p; ``veryfast`` gives the same picture at a third of the
             size for ~1.7x the encoder's CPU.
-        threads: x264's encoder threads; None (the default): one fewer than the machine's cores,
-            at least 1. A run draws in one process and simulates in another while ffmpeg
-            encodes, so x264's own default (1.5 threads per core) oversubscribes a small
-            machine: on 2 cores one thread encodes the same decoded frames and finishes the
-            finland run ~6 % sooner (benchmarks/bench_render.py).
 
     Raises:
         OutputError: the folder is missing or unwritable (on construction), or ffmpeg fails.
@@ -77,7 +72,7 @@ class Mp4Writer:
     """
 
     def __init__(self, path: str | os.PathLike[str], fps: float, size: tuple[int, int],
-                 crf: int = 20, preset: str = "ultrafast", threads: int | None = None) -> None:
+                 crf: int = 20, preset: str = "ultrafast") -> None:
         self.path = check_output_path(path, "video")
         where = f"video {str(self.path)!r}"
         if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
@@ -92,9 +87,6 @@ class Mp4Writer:
         self.size = (w, h)
         self.crf = crf
         self.preset = preset
-        if threads is not None and not (isinstance(threads, int) and threads >= 1):
-            raise ConfigError(f"{where}: threads must be an int >= 1 or None, got {threads!r}")
-        self.threads = threads if threads is not None else max(1, (os.cpu_count() or 2) - 1)
         self.frames_written = 0
         self._where = where
         self._tmp: Path | None = None
@@ -110,8 +102,7 @@ class Mp4Writer:
         # +faststart: the index goes first, so a browser starts playing before the end
         return [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-f", "rawvideo", "-vcodec", "rawvideo",
                 "-s", f"{w}x{h}", "-pix_fmt", "rgb24", "-r", _rate(self.fps), "-i", "-", "-an",
-                "-vcodec", "libx264", "-threads", str(self.threads), "-pix_fmt", "yuv420p",
-                "-v", "error",
+                "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-v", "error",
                 "-preset", self.preset, "-crf", str(self.crf), "-movflags", "+faststart",
                 str(out)]
 

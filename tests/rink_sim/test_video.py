@@ -166,33 +166,3 @@ def test_stack_vertical_labels_each_run_and_stays_video_sized():
         assert len(np.unique(label_rows.reshape(-1, 3), axis=0)) > 2  # text was drawn
     with pytest.raises(ConfigError, match="one label per image"):
         stack_vertical([a, b], ["only one"])
-
-
-def test_encoder_threads_default_to_one_fewer_than_the_cores(tmp_path, monkeypatch):
-    monkeypatch.setattr(os, "cpu_count", lambda: 2)
-    cmd = Mp4Writer(tmp_path / "a.mp4", 30.0, (64, 48)).ffmpeg_command(tmp_path / "a.mp4")
-    assert cmd[cmd.index("-threads") + 1] == "1"
-    monkeypatch.setattr(os, "cpu_count", lambda: 8)
-    assert Mp4Writer(tmp_path / "a.mp4", 30.0, (64, 48)).threads == 7
-    monkeypatch.setattr(os, "cpu_count", lambda: None)
-    assert Mp4Writer(tmp_path / "a.mp4", 30.0, (64, 48)).threads == 1
-    assert Mp4Writer(tmp_path / "a.mp4", 30.0, (64, 48), threads=3).threads == 3
-    with pytest.raises(ConfigError, match="threads must be an int >= 1"):
-        Mp4Writer(tmp_path / "a.mp4", 30.0, (64, 48), threads=0)
-
-
-def test_encoder_threads_do_not_change_the_picture(tmp_path):
-    """x264 with 1 thread and with 4 decodes to the same frames (moving content, so the
-    encoder's frame threads have motion to disagree on)."""
-    rng = np.random.default_rng(0)
-    base = rng.integers(0, 255, size=(96, 128, 3), dtype=np.uint8)
-    clip = [np.roll(base, 3 * k, axis=1) for k in range(24)]
-    decoded = []
-    for threads in (1, 4):
-        out = tmp_path / f"t{threads}.mp4"
-        with Mp4Writer(out, 30.0, (128, 96), threads=threads) as w:
-            for f in clip:
-                w.append(f)
-        decoded.append(decode(out)[0])
-    assert len(decoded[0]) == len(decoded[1]) == 24
-    assert all(np.array_equal(a, b) for a, b in zip(*decoded, strict=True))
