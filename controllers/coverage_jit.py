@@ -25,18 +25,16 @@ import numpy as np
 
 from controllers.safety_jit import njit
 
-FORCE: bool | None = None
-"""Tests: True uses the compiled cells whenever numba can be imported, False never; None (the
-default) when numba is loaded already."""
+USE = True
+"""False: never use the compiled cells (the tests set it to run numpy's code beside them)."""
 
 
 def active() -> bool:
-    """Whether :func:`controllers.coverage.cell_mass_centroid_unchecked` runs compiled."""
-    if FORCE is False or (FORCE is None and "numba" not in sys.modules):
-        return False
+    """Whether :func:`controllers.coverage.cell_mass_centroid_unchecked` runs compiled: numba
+    loaded already (importing it is not this module's to do), its JIT on, and :data:`USE`."""
     from controllers import safety_jit
 
-    return safety_jit.ENABLED
+    return USE and "numba" in sys.modules and safety_jit.ENABLED
 
 
 @njit(cache=True, nogil=True)

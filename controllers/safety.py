@@ -199,14 +199,16 @@ class SafetyFilter:
             x = x + la * np.asarray(def_vel, dtype=float)
             att = att + la * vel
         n = len(x)
-        tgt = np.full(n, -1, dtype=np.intp) if target is None else np.asarray(target)
+        tgt = (np.full(n, -1, dtype=np.intp) if target is None
+               else np.asarray(target, dtype=np.intp))
         un = np.array(u_nom, dtype=float).reshape(n, 2)
-        if not safety_jit.ENABLED:  # (the compiled frame checks them itself)
-            safety_frame.check_finite(x, att, vel, un)
         if safety_jit.ENABLED and self.safety.warm_start and not force_qp and not extra_rows:
-            got = safety_frame.filter_frame(self, x, att, vel, holder, un, tgt.astype(np.intp))
-            if got is not None:  # the whole frame compiled (controllers.safety_frame)
+            # the whole frame compiled (controllers.safety_frame), which checks the inputs
+            got = safety_frame.filter_frame(self, x, att, vel, holder, un, tgt)
+            if got is not None:
                 return got
+        else:
+            safety_frame.check_finite(x, att, vel, un)
         self.stats.frames += 1
         vmax = self.params.vmax
         fast = np.hypot(un[:, 0], un[:, 1]) > vmax * (1.0 + 1e-12)

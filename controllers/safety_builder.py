@@ -240,42 +240,41 @@ class RowBuilder:
                 x, att, vel, target, -1 if holder is None else holder, self._pc_arr, b, a,
                 L.thr, L.sign2, L.i1, L.i2d, o)
             return self._pack(L, keep, a1, a2, bk, D, npc, target, n)
-        else:
-            # boards: half-planes
-            bv = b[:nK].reshape(n, len(self.board_off))
-            np.matmul(x, self.board_map, out=bv)
-            bv += self.board_off
-            # every squared-distance row at once: goal frames, defender pairs, attackers
-            diff = a[nK:o]
-            if S:  # the nearest point p + t (q − p), t = (x − p)·(q − p) / |q − p|² clipped
-                t = x @ self.seg_tmap
-                t -= self.seg_toff
-                np.maximum(t, 0.0, out=t)
-                np.minimum(t, 1.0, out=t)
-                np.subtract(x[:, None, :] - self.seg_p, t[..., None] * self.seg_ab,
-                            out=diff[:nS].reshape(n, S, 2))
-            np.matmul(L.diff_map, np.concatenate((x, att)) if m else x, out=diff[nS:])
-            dist = np.hypot(diff[:, 0], diff[:, 1])
-            bp = b[nK:o]
-            if dist.min(initial=np.inf) >= 1e-12:
-                # b = −α (d² − gap²) / (scale d) = (d − gap²/d) (−α / scale)
-                np.divide(L.g2, dist, out=bp)
-                np.subtract(dist, bp, out=bp)
-                bp *= L.coef
-                # a1 = e / div (div = √2 on pair rows, 1 on the others), e = diff / d
-                diff /= (dist * L.div)[:, None]
-            else:  # a zero vector: the direction (1, 0), the distance floored
-                zero = dist == 0.0
-                diff /= np.where(zero, 1.0, dist)[:, None]
-                diff[zero] = (1.0, 0.0)
-                np.multiply(dist, dist, out=bp)
-                bp -= L.g2
-                bp *= L.neg_gain
-                bp /= L.scale * np.maximum(dist, 1e-12)
-                diff /= L.div[:, None]
-            if m:  # the attackers' velocity (div = 1 there: a1 = e)
-                ev = diff[nS + npd:] * vel[L.aj]
-                bp[nS + npd:] += ev[:, 0] + ev[:, 1]
+        # boards: half-planes
+        bv = b[:nK].reshape(n, len(self.board_off))
+        np.matmul(x, self.board_map, out=bv)
+        bv += self.board_off
+        # every squared-distance row at once: goal frames, defender pairs, attackers
+        diff = a[nK:o]
+        if S:  # the nearest point p + t (q − p), t = (x − p)·(q − p) / |q − p|² clipped
+            t = x @ self.seg_tmap
+            t -= self.seg_toff
+            np.maximum(t, 0.0, out=t)
+            np.minimum(t, 1.0, out=t)
+            np.subtract(x[:, None, :] - self.seg_p, t[..., None] * self.seg_ab,
+                        out=diff[:nS].reshape(n, S, 2))
+        np.matmul(L.diff_map, np.concatenate((x, att)) if m else x, out=diff[nS:])
+        dist = np.hypot(diff[:, 0], diff[:, 1])
+        bp = b[nK:o]
+        if dist.min(initial=np.inf) >= 1e-12:
+            # b = −α (d² − gap²) / (scale d) = (d − gap²/d) (−α / scale)
+            np.divide(L.g2, dist, out=bp)
+            np.subtract(dist, bp, out=bp)
+            bp *= L.coef
+            # a1 = e / div (div = √2 on pair rows, 1 on the others), e = diff / d
+            diff /= (dist * L.div)[:, None]
+        else:  # a zero vector: the direction (1, 0), the distance floored
+            zero = dist == 0.0
+            diff /= np.where(zero, 1.0, dist)[:, None]
+            diff[zero] = (1.0, 0.0)
+            np.multiply(dist, dist, out=bp)
+            bp -= L.g2
+            bp *= L.neg_gain
+            bp /= L.scale * np.maximum(dist, 1e-12)
+            diff /= L.div[:, None]
+        if m:  # the attackers' velocity (div = 1 there: a1 = e)
+            ev = diff[nS + npd:] * vel[L.aj]
+            bp[nS + npd:] += ev[:, 0] + ev[:, 1]
         # pass cut: one slot per defender, kept only when the defender has a usable row
         b[o:] = -np.inf
         npc = 0

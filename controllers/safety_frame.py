@@ -6,9 +6,9 @@ The filter's Python path makes a few dozen numpy calls per frame; each is cheap 
 the defence's own step over its 300 × 300 grid they run with cold caches, and their code in turn
 pushes the defence's out (the two slowed each other by about as much as the filter's own work).
 Here the whole frame is one call: the screen, the rows, which defenders the QP must move, the QP
-over them (the speed polygon's 32 edges per defender first, then the rows, as the Python path's
-``_dense_all`` stacks them), its warm-started active-set solve, else the dual method from a cold
-start, the speed clamp and the rows' slack at the answer. The Python path stays the reference and
+over them (the speed polygon's edges first, generated as they are needed as the piqp path does,
+then the rows), its warm-started active-set solve, else the dual method from a cold start, the
+speed clamp and the rows' slack at the answer. The Python path stays the reference and
 takes over whenever this one cannot finish (status :data:`FALLBACK`: the active set's rare
 least-squares swap, a QP neither compiled solver certified — piqp then solves it).
 """
@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from controllers.cbf import _APOTHEM, _NORMALS
+from controllers.safety_builder import _BITS, _I1, _I2, _KEY, _KIND
 from controllers.safety_dual import solve as dual_solve
 from controllers.safety_jit import (
     _passcut_row,
@@ -43,9 +44,6 @@ FALLBACK = 3
 """This path could not finish: the caller runs the reference path on the same frame."""
 INVALID = 5
 """A position, velocity or command is not finite (the caller says which)."""
-
-# the integer columns of a layout's rows (controllers.safety_builder)
-_I1, _I2, _I2D, _TAG, _KIND, _KEY, _BITS = range(7)
 
 
 @njit(cache=True, nogil=True)
@@ -249,6 +247,7 @@ def frame(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray, h
         um[2 * t + 1] = un[idx[t], 1]
     edges = _initial_edges(um, idx, poly, vmax, warm_e)
     dual = False
+    fallback = True  # until a certified answer meets every edge
     for attempt in range(5):
         if attempt == 4:
             edges[:] = True
@@ -259,27 +258,24 @@ def frame(x: np.ndarray, att: np.ndarray, vel: np.ndarray, target: np.ndarray, h
         status = 1
         if E0.any() or V0.any():
             status, uq, E, V = active_set(A, bq, w, rho, um, E0, V0, 6, 1e-9)
-            if status == 2:
-                return (FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v,
-                        nk, nc)
+            if status == 2:  # the least-squares swap: the reference path's
+                break
         if status != 0:
             st, _, E1, V1 = dual_solve(A, bq, w, rho, um, 48, 400, 1e-10)
             if st != 0:
-                return (FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v,
-                        nk, nc)
+                break
             status, uq, E, V = active_set(A, bq, w, rho, um, E1, V1, 6, 1e-9)
             if status != 0:
-                return (FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v,
-                        nk, nc)
+                break
             dual = True
         # every edge must hold: a solution with a subset of them that meets all 32 is the
         # solution of the whole QP (constraint generation)
         warm_e, warm_v = np.sort(keys[E]), np.sort(keys[V])
         if not _add_edges(uq, poly, vmax * apothem, edges):
+            fallback = False
             break
-    else:
-        return (FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v, nk,
-                nc)
+    if fallback:
+        return (FALLBACK, un.copy(), keep, a1, a2, bk, D, npc, r, mov, warm_e, warm_v, nk, nc)
     u = un.copy()
     for t in range(nm):
         u[idx[t], 0] = uq[2 * t]
@@ -306,12 +302,14 @@ def filter_frame(f: Any, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder
                  un: np.ndarray, tgt: np.ndarray) -> Any:
     """:meth:`controllers.safety.SafetyFilter.filter` of the filter ``f`` for this frame by
     :func:`frame`, its counters and warm start updated as the reference path updates them;
-    None (nothing changed) when the frame needs the reference path."""
+    None (nothing changed) when the frame needs the reference path. Raises ValueError, naming
+    the input, when one is not finite."""
     from controllers.safety_types import SafetyResult
 
     bld = f._builder
     n = len(x)
     if n >= 63:  # the rows' defender bit masks are int64 (the reference path has no limit)
+        check_finite(x, att, vel, un)
         return None
     L = bld._layout(n, len(att))
     sp = f.safety
@@ -327,8 +325,8 @@ def filter_frame(f: Any, x: np.ndarray, att: np.ndarray, vel: np.ndarray, holder
         f._weights, _NORMALS, f.params.vmax, _APOTHEM, sp.slack_quadratic, sp.tol, we, wv)
     status, u, keep, a1, a2, bk, D, npc, r, mov, we, wv, smax, count = out
     if status == INVALID:
-        check_finite(x, att, vel, un)
-    if status == FALLBACK:
+        check_finite(x, att, vel, un)  # (raises, naming the input)
+    if status in (INVALID, FALLBACK):
         return None
     st = f.stats
     st.frames += 1

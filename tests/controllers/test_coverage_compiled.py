@@ -18,12 +18,12 @@ GRID = DensityGrid()
 
 def _both(phi: np.ndarray, x: np.ndarray):
     try:
-        coverage_jit.FORCE = False
+        coverage_jit.USE = False
         ref = coverage.cell_mass_centroid_unchecked(GRID.layout, phi, x)
-        coverage_jit.FORCE = True
+        coverage_jit.USE = True
         got = coverage.cell_mass_centroid_unchecked(GRID.layout, phi, x)
     finally:
-        coverage_jit.FORCE = None
+        coverage_jit.USE = True
     return ref, got
 
 
@@ -71,7 +71,7 @@ def test_compiled_runs_are_numpys():
 def test_inactive_until_numba_is_loaded(monkeypatch):
     import sys
 
-    monkeypatch.setattr(coverage_jit, "FORCE", None)
+    monkeypatch.setattr(coverage_jit, "USE", True)
     monkeypatch.delitem(sys.modules, "numba")
     assert not coverage_jit.active()
     monkeypatch.undo()
@@ -85,7 +85,7 @@ def test_a_whole_run_is_the_same_bytes(monkeypatch, tmp_path, defence):
 
     traces = []
     for force in (False, True):
-        monkeypatch.setattr(coverage_jit, "FORCE", force)
+        monkeypatch.setattr(coverage_jit, "USE", force)
         spec = DefenceSpec("paper", safety=defence != "paper")
         run = rink_sim.simulate("finland", defence=spec, duration=6.0)
         traces.append(rink_sim.write_trace(run, tmp_path / f"{force}.csv").read_bytes())
