@@ -21,6 +21,12 @@ different J) and on a busy machine it was slower than the whole rest of a frame.
 
 from __future__ import annotations
 
+import math
+import sys
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
+
 import numpy as np
 
 from controllers.coverage import column_runs
@@ -36,6 +42,36 @@ MOMENT_TOL = 1e-8
 """Bound [m] on how far :meth:`CoverageFrames.frame_quick`'s centroids (moments / cell mass) may
 lie from :meth:`CoverageFrames.frame`'s: float64 sums of at most one grid's cells, ~1e-16
 relative each, on a rink tens of metres across, differ by far less (~1e-11 m at the worst)."""
+USE_KERNEL = True
+"""False: never use the compiled grid terms (:mod:`rink_sim.analysis.frame_jit`); the tests set
+it to run the numpy reference beside them."""
+KERNEL_MIN_FRAMES = 1500
+"""A run of fewer frames evaluates with numpy unless numba is loaded already: importing numba
+and loading the cached kernel costs ~0.6 s, more than the kernel saves on ~1,000 frames
+(benchmarks/bench_metrics.py measures both)."""
+
+
+def kernel(frames: int | None = None) -> ModuleType | None:
+    """The compiled grid terms when they are to be used: :data:`USE_KERNEL`, numba importable
+    with its JIT on, and numba loaded already or ``frames`` (None: any number) at least
+    :data:`KERNEL_MIN_FRAMES`. Warns (logging) when the kernel is not in numba's cache yet."""
+    if not USE_KERNEL:
+        return None
+    if frames is not None and frames < KERNEL_MIN_FRAMES and "numba" not in sys.modules:
+        return None
+    try:
+        from rink_sim.analysis import frame_jit
+    except ImportError:  # pragma: no cover - numba is a dependency; a broken install runs numpy
+        return None
+    if not frame_jit.ENABLED:
+        return None
+    if not frame_jit.cached():
+        import logging
+
+        logging.getLogger(__name__).warning(
+            "compiling the metrics' grid kernel with numba: once per installation, ~10 s; "
+            "later runs load it from the cache")
+    return frame_jit
 
 
 class CoverageFrames:
@@ -47,7 +83,11 @@ class CoverageFrames:
         self.area = lay.cell_area
         pts = lay.points()
         self.px, self.py = pts[:, 0].copy(), pts[:, 1].copy()
-        self.house_idx = np.flatnonzero(geometry.in_house(pts))
+        house = geometry.in_house(pts)
+        self.house_idx = np.flatnonzero(house)
+        self._house = np.ascontiguousarray(house, dtype=np.bool_)
+        self._hbuf = np.empty(len(self.house_idx))
+        self._sbuf = np.empty(len(self.house_idx))
         self.xs = np.asarray(lay.xs, float)
         self.ys = np.asarray(lay.ys, float)
         shape = lay.shape
@@ -72,7 +112,29 @@ class CoverageFrames:
         ``sum(mass * x)`` and ``sum(mass * y)`` (divide by ``cell_mass`` for the centroids).
         ``puck``: the puck in flight, when the run's controller used it (``Params.puck_in_flight``).
         """
+        return self._frame(self.grid.phi(att, vel, holder, out=self._phi, puck=puck), defenders)
+
+    def grid_terms(self, att: np.ndarray, vel: np.ndarray, holder: int | None,
+                   defenders: np.ndarray, puck: np.ndarray | None, cent: np.ndarray,
+                   jit: ModuleType | None = None) -> tuple[float, float, float]:
+        """``(J, house_protection, centroid error)`` of one frame: :meth:`frame`'s J and house
+        protection and :func:`centroid_error` of its exact moments against ``cent`` (the
+        trace's (n, 2) centroids), the same bits whether ``jit`` (:func:`kernel`, the compiled
+        pass) or numpy computes them."""
         phi = self.grid.phi(att, vel, holder, out=self._phi, puck=puck)
+        d = np.ascontiguousarray(defenders, dtype=float).reshape(-1, 2)
+        if jit is not None and len(d) and np.isfinite(d).all():
+            phi_t = phi.T if phi.T.flags.c_contiguous else np.ascontiguousarray(phi.T)
+            cost, house_mass, near, err = jit.grid_terms(
+                phi_t, self.xs, self.ys, self.area, d, self._house, HOUSE_RADIUS**2,
+                np.ascontiguousarray(cent, dtype=float), self._scratch, self._hbuf, self._sbuf)
+            return cost, (near / house_mass if house_mass > 0 else math.nan), err
+        cost, prot, cell_mass, mx, my = self._frame(phi, d)
+        return cost, prot, centroid_error(cell_mass, mx, my, cent)
+
+    def _frame(self, phi: np.ndarray, defenders: np.ndarray
+               ) -> tuple[float, float, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`frame` of the density ``phi`` already computed."""
         mass2 = self._mass
         np.multiply(phi, self.area, out=mass2, dtype=np.float64)  # == phi.astype(float) * area
         mass = mass2.reshape(-1)
@@ -192,6 +254,104 @@ class CoverageFrames:
             np.copyto(owner, i, where=d2 < best)  # strictly closer: a tie stays with the lower
             np.minimum(best, d2, out=best)
         return best.reshape(-1), owner.reshape(-1)
+
+
+def coverage_inputs(att: np.ndarray, holder: int, defenders: np.ndarray, puck: np.ndarray,
+                    vel: np.ndarray, puck_in_flight: bool) -> tuple[Any, ...]:
+    """The arguments of :meth:`CoverageFrames.frame` for one frame of a trace: ``att`` (m, 2)
+    NaN where absent, ``holder`` its column or -1, ``puck`` (2,) the puck the controller was
+    given (NaN: none), ``vel`` (m, 2) the scene's smoothed velocities of the frame (NaN -> 0)."""
+    present = np.flatnonzero(np.all(np.isfinite(att), axis=1))
+    h_idx = int(np.searchsorted(present, holder)) if holder >= 0 else None
+    flight = puck if h_idx is None and np.isfinite(puck[0]) else None
+    return (att[present], vel[present], h_idx, defenders, flight if puck_in_flight else None)
+
+
+@dataclass(frozen=True, eq=False)
+class GridSeries:
+    """The grid terms of a run's frames: J and house protection per frame and the self-check's
+    largest centroid error over the run (0 when no frame has one)."""
+
+    frames: np.ndarray  # (K,) scene frame indices
+    cost: np.ndarray  # (K,)
+    prot: np.ndarray  # (K,) NaN where the house holds no mass
+    cent_err: float
+
+
+class GridPass:
+    """The grid terms of frame after frame (:meth:`add`), then :meth:`result`.
+
+    With the compiled kernel (``jit``, :func:`kernel`) each frame is done when added. Without
+    it, numpy's :meth:`CoverageFrames.frame_quick` gives J, the house protection and moments
+    within :data:`MOMENT_TOL` of the exact ones; :meth:`result` then takes the exact moments
+    (:meth:`CoverageFrames.frame`) of the frames that can hold the largest centroid error, so
+    either way the error is exactly the per-frame maximum of :meth:`CoverageFrames.frame`'s.
+    """
+
+    def __init__(self, cover: CoverageFrames, jit: ModuleType | None) -> None:
+        self.cover, self.jit = cover, jit
+        self.frames: list[int] = []
+        self.cost: list[float] = []
+        self.prot: list[float] = []
+        self.err: list[float] = []
+        self.exact: list[tuple[tuple[Any, ...], np.ndarray] | None] = []
+
+    def add(self, frame: int, inputs: tuple[Any, ...], cent: np.ndarray) -> None:
+        """One frame: :func:`coverage_inputs` and the trace's (n, 2) centroids."""
+        self.frames.append(frame)
+        if self.jit is not None:
+            cost, prot, err = self.cover.grid_terms(*inputs, cent, jit=self.jit)
+            self.exact.append(None)
+        else:
+            cost, prot, cell_mass, mx, my = self.cover.frame_quick(*inputs)
+            if cell_mass is None:
+                err = math.inf  # only the exact moments know it
+            else:
+                err = centroid_error(cell_mass, mx, my, cent)
+            self.exact.append((inputs, cent))
+        self.cost.append(cost)
+        self.prot.append(prot)
+        self.err.append(err)
+
+    def result(self) -> GridSeries:
+        err = np.array(self.err, float)
+        cent_err = 0.0
+        if self.jit is not None:
+            cent_err = max(cent_err, float(err.max(initial=-math.inf)))
+        else:
+            finite = err[np.isfinite(err)]
+            top = finite.max(initial=-math.inf)
+            redo = ~np.isfinite(err) & (err > 0)  # refused by frame_quick
+            if np.isfinite(top):
+                redo |= err >= top - 2 * MOMENT_TOL
+            for k in np.flatnonzero(redo).tolist():
+                inputs, cent = self.exact[k]  # type: ignore[misc]
+                _, _, cell_mass, mx, my = self.cover.frame(*inputs)
+                cent_err = max(cent_err, centroid_error(cell_mass, mx, my, cent))
+        return GridSeries(np.array(self.frames, dtype=int), np.array(self.cost, float),
+                          np.array(self.prot, float), cent_err)
+
+
+def grid_series(cover: CoverageFrames, frames: np.ndarray, cents: np.ndarray,
+                inputs: list[tuple[Any, ...]], jit: ModuleType | None) -> GridSeries:
+    """:class:`GridPass` over every frame (``frames``, their :func:`coverage_inputs` and
+    (K, n, 2) centroids)."""
+    gp = GridPass(cover, jit)
+    for k, args in enumerate(inputs):
+        gp.add(int(frames[k]), args, cents[k])
+    return gp.result()
+
+
+def centroid_error(cell_mass: np.ndarray, mx: np.ndarray, my: np.ndarray,
+                   cent: np.ndarray) -> float:
+    """Largest ``|moment / cell mass - trace centroid|`` of one frame over its defenders and both
+    axes (cells with mass and a finite trace centroid), -inf when there is none."""
+    err = -math.inf
+    for c, cm in ((0, mx), (1, my)):
+        ok = (cell_mass > 0) & np.isfinite(cent[:, c])
+        if np.any(ok):
+            err = max(err, float(np.abs(cm[ok] / cell_mass[ok] - cent[ok, c]).max()))
+    return err
 
 
 # ---------------------------------------------------------------- every frame at once

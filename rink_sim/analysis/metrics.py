@@ -41,9 +41,12 @@ from controllers.density import DensityGrid
 from controllers.params import Params
 from rink_sim.analysis.assignment import assign
 from rink_sim.analysis.frame_terms import (
-    MOMENT_TOL,
     CoverageFrames,
+    GridSeries,
+    coverage_inputs,
     goal_side_all,
+    grid_series,
+    kernel,
     nearest_all,
 )
 from rink_sim.analysis.measures import (
@@ -200,16 +203,18 @@ def evaluate_trace(trace_path: str | Path, scene: Scene | None = None,
     return evaluate(trace if trace is not None else read_trace(trace_path), scene, params)
 
 
-def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None) -> Metrics:
+def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None,
+             grid: GridSeries | None = None) -> Metrics:
     """Compute every metric of a :class:`Trace` read from a file or built in memory
-    (:func:`rink_sim.sim.trace.trace_from_frames`); see :func:`evaluate_trace`."""
+    (:func:`rink_sim.sim.trace.trace_from_frames`); see :func:`evaluate_trace`. ``grid``: the
+    per-frame grid terms of exactly this trace already computed (:func:`grid_series`, e.g. by
+    the metrics process while the run simulated); None computes them here."""
     trace_path = tr.path
     scn = scene if scene is not None else _scene_for(tr)
     prm = params if params is not None else _params_for(tr)
     fr = _frames(tr, scn)
     rink = scn.rink
     geom = rink.density_geometry(prm)
-    cover = CoverageFrames(DensityGrid(rink.outline, prm, geom), geom)
     vel = np.nan_to_num(scn.attacker_velocities(), nan=0.0)
     goal = np.asarray(geom.goal)
     real = scn.defenders_real
@@ -230,33 +235,16 @@ def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None
     near[present_all] = near_all[present_all]
     covered[present_all] = covered_all[present_all]
     blocked = np.full((n_k, m), np.nan)
-    def coverage_args(k: int) -> tuple[Any, ...]:
-        present = np.flatnonzero(present_all[k])
-        h = int(fr.holder[k])
-        h_idx = int(np.searchsorted(present, h)) if h >= 0 else None
-        flight = fr.puck[k] if h_idx is None and np.isfinite(fr.puck[k, 0]) else None
-        return (fr.att[k, present], vel[fr.frames[k], present], h_idx, fr.defenders[k],
-                flight if prm.puck_in_flight else None)
-
-    # the self-check's worst frame: every frame's error from frame_quick's moments (within
-    # MOMENT_TOL of the exact ones), then the exact moments (CoverageFrames.frame) of the frames
-    # that can hold the maximum, so centroid_check_m is exactly the per-frame maximum
-    approx_err = np.full(n_k, -math.inf)
-    exact = np.zeros(n_k, bool)
-    for k in range(n_k):
-        cost, prot, cell_mass, mx, my = cover.frame_quick(*coverage_args(k))
-        out["coverage_cost"][k], out["house_protection"][k] = cost, prot
-        if cell_mass is None:
-            exact[k] = True
-        else:
-            approx_err[k] = _centroid_error(cell_mass, mx, my, fr.cent[k])
-    top = approx_err.max(initial=-math.inf)
-    cent_err = 0.0
-    if np.isfinite(top):
-        exact |= approx_err >= top - 2 * MOMENT_TOL
-    for k in np.flatnonzero(exact).tolist():
-        _, _, cell_mass, mx, my = cover.frame(*coverage_args(k))
-        cent_err = max(cent_err, _centroid_error(cell_mass, mx, my, fr.cent[k]))
+    if grid is None:
+        cover = CoverageFrames(DensityGrid(rink.outline, prm, geom), geom)
+        inputs = [coverage_inputs(fr.att[k], int(fr.holder[k]), fr.defenders[k], fr.puck[k],
+                                  vel[fr.frames[k]], prm.puck_in_flight) for k in range(n_k)]
+        grid = grid_series(cover, fr.frames, fr.cent, inputs, kernel(n_k))
+    elif not np.array_equal(grid.frames, fr.frames):
+        raise DataError(f"trace {str(tr.path)!r}: the grid terms given are of other frames "
+                        f"({len(grid.frames)} frames) than the trace's ({n_k})")
+    out["coverage_cost"][:], out["house_protection"][:] = grid.cost, grid.prot
+    cent_err = grid.cent_err
     for k in range(n_k):
         d = fr.defenders[k]
         present = np.flatnonzero(present_all[k])
@@ -301,18 +289,6 @@ def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None
     }
     defence = str(((tr.meta or {}).get("defence") or {}).get("name", "paper"))
     return Metrics(Path(trace_path), scn.name, prm.p, summary, out, per_attacker, defence)
-
-
-def _centroid_error(cell_mass: np.ndarray, mx: np.ndarray, my: np.ndarray,
-                    cent: np.ndarray) -> float:
-    """Largest ``|moment / cell mass - trace centroid|`` of one frame over its defenders and both
-    axes (cells with mass and a finite trace centroid), -inf when there is none."""
-    err = -math.inf
-    for c, cm in ((0, mx), (1, my)):
-        ok = (cell_mass > 0) & np.isfinite(cent[:, c])
-        if np.any(ok):
-            err = max(err, float(np.abs(cm[ok] / cell_mass[ok] - cent[ok, c]).max()))
-    return err
 
 
 def _facing_share(meta: dict[str, Any] | None) -> float:

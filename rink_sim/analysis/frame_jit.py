@@ -1,0 +1,213 @@
+"""The metrics' grid terms of a frame compiled with numba, bit for bit
+:meth:`rink_sim.analysis.frame_terms.CoverageFrames.frame`.
+
+Given the frame's density phi (computed by numpy, :class:`controllers.density.DensityGrid`: the
+float32 grid the controller saw) and the defenders, :func:`grid_terms` walks the grid once, in
+the row-major order of :meth:`~rink_sim.analysis.frame_terms.CoverageFrames.frame`'s arrays, and
+does exactly numpy's arithmetic:
+
+* the nearest squared distance ``dy² + dx²`` of each cell and its owner (the lowest index on a
+  tie: a later defender takes a cell only when strictly closer), the cell mass
+  ``float64(phi) · h²``;
+* J = ``sum(best · mass)`` as numpy sums a contiguous float64 array: its identity 0 plus the
+  pairwise sum of every element (:func:`pairwise`: 8 accumulators over blocks of at most
+  ``PW_BLOCKSIZE`` = 128 elements, above that the two halves split at ``n / 2`` rounded down to
+  a multiple of 8, numpy's ``pairwise_sum`` of ``loops_utils.h.src``); the house sums likewise,
+  over the house cells gathered in ascending cell order (``mass[house]`` and its subset within
+  the radius, the very arrays numpy sums);
+* the cells' mass and moments as ``numpy.bincount(owner, weights)`` adds them: in cell order,
+  one addition per cell into its owner's sum (kept in a register while the owner does not
+  change: the same additions in the same order);
+* the centroid error as :func:`rink_sim.analysis.frame_terms.centroid_error` forms it (a division,
+  a subtraction and a maximum: exact in any order).
+
+So J, the house protection and the centroid error are the very bits of the numpy reference (the
+tests compare them on real and degenerate frames). numba is imported with this module: import it
+only where the compiled path is wanted (:func:`rink_sim.analysis.frame_terms.kernel`). The
+kernels are cached on disk (numba's ``cache=True``, ``NUMBA_CACHE_DIR`` if set), so only the
+first run of an installation compiles them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controllers.safety_jit import ENABLED, njit
+
+__all__ = ["ENABLED", "cached", "grid_terms", "pairwise"]
+
+PW_BLOCKSIZE = 128
+"""numpy's block size of the pairwise sum (``loops_utils.h.src``)."""
+
+
+@njit(cache=True, nogil=True)
+def _block(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's pairwise sum of a block of ``n <= PW_BLOCKSIZE`` elements from ``a[lo]``."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = lo + 8
+    m = lo + n - n % 8
+    while i < m:
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < lo + n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@njit(cache=True, nogil=True)
+def pairwise(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's float64 pairwise sum of ``a[lo:lo + n]`` (without the reduction's identity):
+    :func:`_block` up to ``PW_BLOCKSIZE`` elements, else the sum of the two halves split at
+    ``n / 2`` rounded down to a multiple of 8, left plus right.
+
+    numpy recurses; this walks the same tree with a stack (numba's cache cannot reload a
+    recursive function), adding each pair of halves in the same order."""
+    if n <= PW_BLOCKSIZE:
+        return _block(a, lo, n)
+    s_lo = np.empty(64, dtype=np.int64)  # pending ranges; depth <= log2(n / 64)
+    s_n = np.empty(64, dtype=np.int64)
+    s_st = np.empty(64, dtype=np.int64)  # 0: split, 1: left done, 2: both done
+    vals = np.empty(64)
+    s_lo[0], s_n[0], s_st[0] = lo, n, 0
+    sp, nv = 1, 0
+    while sp > 0:
+        t = sp - 1
+        cn = s_n[t]
+        if cn <= PW_BLOCKSIZE:
+            vals[nv] = _block(a, s_lo[t], cn)
+            nv += 1
+            sp -= 1
+            continue
+        n2 = cn // 2
+        n2 -= n2 % 8
+        if s_st[t] == 0:
+            s_st[t] = 1
+            s_lo[sp], s_n[sp], s_st[sp] = s_lo[t], n2, 0
+            sp += 1
+        elif s_st[t] == 1:
+            s_st[t] = 2
+            s_lo[sp], s_n[sp], s_st[sp] = s_lo[t] + n2, cn - n2, 0
+            sp += 1
+        else:
+            vals[nv - 2] = vals[nv - 2] + vals[nv - 1]
+            nv -= 1
+            sp -= 1
+    return vals[0]
+
+
+@njit(cache=True, nogil=True)
+def array_sum(a: np.ndarray, n: int) -> float:
+    """``a[:n].sum()`` as numpy computes it for a contiguous float64 array: the identity 0 plus
+    the pairwise sum."""
+    return 0.0 + pairwise(a, 0, n)
+
+
+@njit(cache=True, nogil=True)
+def grid_terms(phi_t: np.ndarray, xs: np.ndarray, ys: np.ndarray, area: float,
+               d: np.ndarray, house: np.ndarray, r2: float, cent: np.ndarray,
+               prod: np.ndarray, hbuf: np.ndarray, sbuf: np.ndarray
+               ) -> tuple[float, float, float, float]:
+    """``(J, house mass, house mass within sqrt(r2) of a defender, centroid error)`` of one
+    frame.
+
+    ``phi_t``: the frame's phi transposed, (nx, ny) C-contiguous (DensityGrid's column-major
+    (ny, nx) array seen as it is stored); ``xs``, ``ys``: the cell centres; ``area``: h²;
+    ``d``: (n, 2) finite defenders, n >= 1; ``house``: (ny·nx,) bool, row-major; ``cent``: (n, 2)
+    the trace's centroids (NaN where absent); ``prod``, ``hbuf``, ``sbuf``: float64 scratch of
+    ny·nx, and of the house's cell count (twice). The centroid error is -inf when no cell has
+    both mass and a finite trace centroid.
+    """
+    nx, ny = phi_t.shape
+    n = d.shape[0]
+    dx2 = np.empty((n, nx))
+    dy2 = np.empty((n, ny))
+    for i in range(n):
+        for c in range(nx):
+            t = xs[c] - d[i, 0]
+            dx2[i, c] = t * t
+        for r in range(ny):
+            t = ys[r] - d[i, 1]
+            dy2[i, r] = t * t
+    best = np.empty(nx)
+    own = np.empty(nx, dtype=np.int64)
+    cm = np.zeros(n)
+    mx = np.zeros(n)
+    my = np.zeros(n)
+    nh = 0
+    ns = 0
+    cur = 0  # the owner whose sums are in acc_*: the same additions as cm[owner] += ...
+    acc_m, acc_x, acc_y = 0.0, 0.0, 0.0
+    k = 0
+    for r in range(ny):
+        # the row's nearest squared distance and owner, defender by defender (vectorised)
+        d0 = dy2[0, r]
+        for c in range(nx):
+            best[c] = d0 + dx2[0, c]
+            own[c] = 0
+        for i in range(1, n):
+            di = dy2[i, r]
+            for c in range(nx):
+                v = di + dx2[i, c]
+                closer = v < best[c]  # strictly: a tie stays with the lower index
+                own[c] = i if closer else own[c]
+                best[c] = v if closer else best[c]
+        y = ys[r]
+        for c in range(nx):  # the row's cells in order: products, moments, house
+            o = own[c]
+            b = best[c]
+            m = np.float64(phi_t[c, r]) * area
+            prod[k] = b * m
+            if o != cur:
+                cm[cur], mx[cur], my[cur] = acc_m, acc_x, acc_y
+                cur = o
+                acc_m, acc_x, acc_y = cm[o], mx[o], my[o]
+            acc_m += m
+            acc_x += m * xs[c]
+            acc_y += m * y
+            if house[k]:
+                hbuf[nh] = m
+                nh += 1
+                if b <= r2:
+                    sbuf[ns] = m
+                    ns += 1
+            k += 1
+    cm[cur], mx[cur], my[cur] = acc_m, acc_x, acc_y
+    cost = array_sum(prod, k)
+    house_mass = array_sum(hbuf, nh)
+    near = array_sum(sbuf, ns)
+    err = -math.inf
+    for i in range(n):
+        if cm[i] > 0:
+            if math.isfinite(cent[i, 0]):
+                err = max(err, abs(mx[i] / cm[i] - cent[i, 0]))
+            if math.isfinite(cent[i, 1]):
+                err = max(err, abs(my[i] / cm[i] - cent[i, 1]))
+    return cost, house_mass, near, err
+
+
+def cached() -> bool:
+    """Whether :func:`grid_terms` is in numba's on-disk cache for this source (True without
+    numba's JIT: nothing to compile)."""
+    if not ENABLED:
+        return True
+    try:  # numba's own cache index, keyed by the source file's stamp
+        return bool(grid_terms._cache._cache_file._load_index())  # type: ignore[attr-defined]
+    except Exception:  # another numba layout: assume cached rather than warn wrongly
+        return True
