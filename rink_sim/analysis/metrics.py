@@ -40,15 +40,8 @@ import numpy as np
 from controllers.density import DensityGrid
 from controllers.params import Params
 from rink_sim.analysis.assignment import assign
-from rink_sim.analysis.frame_terms import (
-    CoverageFrames,
-    GridSeries,
-    coverage_inputs,
-    goal_side_all,
-    grid_series,
-    kernel,
-    nearest_all,
-)
+from rink_sim.analysis.frame_terms import CoverageFrames, goal_side_all, kernel, nearest_all
+from rink_sim.analysis.grid_pass import GridSeries, coverage_inputs, grid_series
 from rink_sim.analysis.measures import (
     GOAL_SIDE_RADIUS,
     HOUSE_RADIUS,

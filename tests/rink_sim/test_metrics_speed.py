@@ -127,6 +127,7 @@ def test_frame_quick_refuses_a_bisector_through_cell_centres(cover):
 
 
 def test_evaluate_quick_equals_evaluate_exact(monkeypatch):
+    monkeypatch.setattr(frame_terms, "USE_KERNEL", False)  # numpy's two passes, not the kernel
     scene = load_scene("finland")
     frames = list(Simulation(scene, duration=3.0))
     tr = trace_from_frames(frames)
