@@ -10,12 +10,13 @@ from typing import Any
 
 import numpy as np
 
-from rink_sim.analysis.charts import Panel, Series, save_chart
+from rink_sim.analysis.charts import FORMATS, Panel, Series, chart_paths, save_chart
+from rink_sim.analysis.grid_pass import GridSeries
 from rink_sim.analysis.measures import GOAL_SIDE_RADIUS, HOUSE_RADIUS, LANE_RADIUS
-from rink_sim.analysis.metrics import PER_FRAME_COLUMNS, Metrics, evaluate_trace
+from rink_sim.analysis.metrics import PER_FRAME_COLUMNS, Metrics, evaluate
 from rink_sim.atomic import atomic_open
 from rink_sim.sim.scene import Scene
-from rink_sim.sim.trace import Trace
+from rink_sim.sim.trace import Trace, read_trace
 
 
 # ---------------------------------------------------------------- outputs
@@ -32,10 +33,12 @@ def _num(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
-def write_metrics(metrics: Metrics, stem: str | Path) -> list[Path]:
+def write_metrics(metrics: Metrics, stem: str | Path,
+                  chart: dict[str, bytes] | None = None) -> list[Path]:
     """Write ``<stem>.metrics.json`` (summary, per attacker, definitions), ``<stem>.metrics.csv``
     (per frame, :data:`PER_FRAME_COLUMNS`) and, when real defenders were matched,
-    ``<stem>.matched.png`` and ``<stem>.matched.svg`` (:func:`plot_matched`); each atomically.
+    ``<stem>.matched.png`` and ``<stem>.matched.svg`` (:func:`plot_matched`; ``chart``: those
+    files already drawn, format -> bytes, e.g. by the metrics process); each atomically.
     Returns the paths written."""
     stem = Path(stem)
     js, cs, png = (stem.with_name(stem.name + s) for s in (".metrics.json", ".metrics.csv",
@@ -62,7 +65,12 @@ def write_metrics(metrics: Metrics, stem: str | Path) -> list[Path]:
         for row in zip(*cols, strict=True):
             w.writerow([_cell(c, v) for c, v in zip(PER_FRAME_COLUMNS, row, strict=True)])
     written = [js, cs]
-    if np.any(np.isfinite(metrics.per_frame["matched_distance"])):
+    if chart is not None:
+        for dest, fmt in zip(chart_paths(png, FORMATS), FORMATS, strict=True):
+            with atomic_open(dest, "wb", what="chart") as fh:
+                fh.write(chart[fmt])
+            written.append(dest)
+    elif np.any(np.isfinite(metrics.per_frame["matched_distance"])):
         written += plot_matched(metrics, png)
     return written
 
@@ -71,19 +79,26 @@ def plot_matched(metrics: Metrics, path: str | Path) -> list[Path]:
     """The matched distance between simulated and real defenders per frame, and its mean over the
     run as a dashed line, against time; PNG and SVG at ``path`` (see
     :func:`rink_sim.analysis.charts.save_chart`). Returns the paths written."""
-    t = np.asarray(metrics.per_frame["t"], float)
-    md = np.asarray(metrics.per_frame["matched_distance"], float)
+    panel = matched_panel(metrics.per_frame["t"], metrics.per_frame["matched_distance"],
+                          metrics.scene_name, metrics.p)
+    return [] if panel is None else save_chart(panel, path)
+
+
+def matched_panel(t: np.ndarray, matched: np.ndarray, scene_name: str, p: float) -> Panel | None:
+    """:func:`plot_matched`'s panel of the per-frame times and matched distances; None when no
+    frame has one."""
+    t = np.asarray(t, float)
+    md = np.asarray(matched, float)
     ok = np.isfinite(md)
     if not np.any(ok):
-        return []
+        return None
     mean = float(np.mean(md[ok]))
     span = t[np.isfinite(t)]
-    panel = Panel(f"{metrics.scene_name}: simulated vs real defenders (p = {metrics.p:g})",
-                  "time [s]", "matched distance [m]",
-                  series=[Series("per frame (mean over matched pairs)", t, md),
-                          Series(f"mean over the run: {mean:.2f} m",
-                                 [span.min(), span.max()], [mean, mean], linestyle="dashed")])
-    return save_chart(panel, path)
+    return Panel(f"{scene_name}: simulated vs real defenders (p = {p:g})",
+                 "time [s]", "matched distance [m]",
+                 series=[Series("per frame (mean over matched pairs)", t, md),
+                         Series(f"mean over the run: {mean:.2f} m",
+                                [span.min(), span.max()], [mean, mean], linestyle="dashed")])
 
 
 def _cell(column: str, v: float) -> str:
@@ -137,8 +152,11 @@ def format_table(metrics: Metrics) -> str:
 
 
 def evaluate_and_write(trace_path: str | Path, scene: Scene | None = None,
-                       trace: Trace | None = None) -> tuple[Metrics, list[Path]]:
+                       trace: Trace | None = None, grid: GridSeries | None = None,
+                       chart: dict[str, bytes] | None = None) -> tuple[Metrics, list[Path]]:
     """:func:`evaluate_trace`, then :func:`write_metrics` beside the trace; ``trace``: that
-    trace already read (:func:`rink_sim.sim.trace.read_trace`), so it is not read again."""
-    m = evaluate_trace(trace_path, scene, trace=trace)
-    return m, write_metrics(m, metrics_stem(trace_path))
+    trace already read (:func:`rink_sim.sim.trace.read_trace`), so it is not read again;
+    ``grid`` and ``chart``: its grid terms and matched chart already computed."""
+    tr = trace if trace is not None else read_trace(trace_path)
+    m = evaluate(tr, scene, grid=grid)
+    return m, write_metrics(m, metrics_stem(trace_path), chart)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 from pathlib import Path
 from typing import Any
 
@@ -223,27 +224,44 @@ def cmd_run(args: argparse.Namespace) -> int:
         opts = RenderOptions(view=view_for(args, scene), speed=args.speed)
     evaluated: dict[str, Any] = {}
 
-    def metrics() -> list[Path]:
-        """The metrics of the trace (written while the video is finished, if there is one)."""
+    def metrics(proc: Any = None) -> list[Path]:
+        """The metrics of the trace (written while the video is finished, if there is one);
+        ``proc``: the :class:`~rink_sim.runs.metricproc.MetricsProcess` that computed the grid
+        terms and draws the matched chart meanwhile."""
         from rink_sim.analysis.deviation import write_deviation
-        from rink_sim.analysis.metrics_io import evaluate_and_write
+        from rink_sim.analysis.metrics import evaluate
+        from rink_sim.analysis.metrics_io import metrics_stem, write_metrics
+        from rink_sim.runs.metricproc import chart_for, grid_for
         from rink_sim.sim.trace import read_trace
 
         tr = read_trace(trace)  # once, for the metrics and the deviation table
-        evaluated["metrics"], written = evaluate_and_write(trace, scene, tr)
+        grid = grid_for(proc.finish(), tr) if proc is not None else None
+        m = evaluated["metrics"] = evaluate(tr, scene, grid=grid)
+        chart = chart_for(proc.chart(), m) if proc is not None else None
+        written = write_metrics(m, metrics_stem(trace), chart)
         dev = evaluated["deviation"] = write_deviation(trace, scene, tr)
         if dev is not None:
             written.append(dev[0])
         evaluated["written"] = written
         return list(written)
 
-    res = run_scene(scene, outputs, params=params, world_params=settings.world,
-                    duration=args.duration, progress=not args.quiet,
-                    defence=defence_spec(args, defence), render_options=opts,
-                    meanwhile=metrics if video is not None and not args.no_metrics else None,
-                    draw_process=False if args.one_process else None)
-    if not args.no_metrics and not evaluated:  # headless: after the run, out of its wall time
-        metrics()
+    run = dict(params=params, world_params=settings.world, duration=args.duration,
+               progress=not args.quiet, defence=defence_spec(args, defence),
+               render_options=opts,
+               meanwhile=metrics if video is not None and not args.no_metrics else None,
+               draw_process=False if args.one_process else None)
+    with contextlib.ExitStack() as stack:
+        proc = None
+        if video is None and not args.no_metrics and not args.one_process:
+            from rink_sim.runs.metricproc import MetricsProcess, blas_threads, supported
+
+            if supported():  # the grid terms in a second process while this one simulates
+                proc = stack.enter_context(MetricsProcess(scene, params))
+        with blas_threads(1) if proc is not None else contextlib.nullcontext():
+            res = run_scene(scene, outputs, observe=proc.send if proc is not None else None,
+                            **run)
+        if not args.no_metrics and not evaluated:  # headless: after the run, out of its wall
+            metrics(proc)  # time
     print(
         f"simulated {res.sim_seconds:.1f} s of '{scene.name}' (defence {res.defence}, "
         f"p = {params.p:g}) in "

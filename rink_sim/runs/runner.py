@@ -142,6 +142,7 @@ def run_scene(
     defence: str | DefenceSpec | Defence | None = None,
     meanwhile: Callable[[], Sequence[Path]] | None = None,
     draw_process: bool | None = None,
+    observe: Callable[[TraceFrame], None] | None = None,
 ) -> RunResult:
     """Simulate ``scene`` and write the requested outputs.
 
@@ -156,6 +157,9 @@ def run_scene(
     ``draw_process``: draw the video in a second process (:mod:`rink_sim.render.drawproc`)
     while this one simulates; None (the default) does so where the platform allows. The frames,
     and so the MP4, are the same either way.
+
+    ``observe``: called with every frame after it is written to the trace (e.g.
+    :meth:`rink_sim.runs.metricproc.MetricsProcess.send`).
     """
     want_frames = outputs.video is not None or outputs.snapshot is not None
     prm = params if params is not None else Params()
@@ -200,6 +204,8 @@ def run_scene(
                         trace.write(fr)
                     if sink is not None:
                         sink(fr)
+                    if observe is not None:
+                        observe(fr)
                     bar.update()
                 stats = sim.stats.as_dict()
                 counters = getattr(built, "counters", None)

@@ -1,0 +1,334 @@
+"""The metrics' grid terms of a headless run computed in a second process while it simulates.
+
+The grid terms (J, house protection and the self-check of every frame,
+:mod:`rink_sim.analysis.grid_pass`) are most of the metrics' cost, and a frame's need only that
+frame. :class:`MetricsProcess` starts a child (:mod:`rink_sim.runs.metricworker`) before the
+simulation, which loads numba's kernel and matplotlib while the defence is built, and hands it
+each frame as the trace will hold it (:func:`frame_values`: the trace's numbers, so the child
+computes what :func:`rink_sim.analysis.metrics.evaluate` would from the file). The frames go
+through the video's shared-memory feed (:mod:`rink_sim.render.feed`): the simulation never
+waits unless the child falls 1024 frames behind. After the run the child answers with the
+:class:`~rink_sim.analysis.grid_pass.GridSeries` and, for scenes with real defenders, the matched
+chart drawn (PNG and SVG bytes), and only the cheap vectorised rest of the metrics is left.
+
+Failures never hang and never change a number: a child that cannot start, dies or fails is
+reported in one warning line and the metrics are computed in this process instead (the same
+numbers, just later); the caller also discards the child's answer unless it is for exactly the
+trace's frames and parameters. The child runs in its own process group (a Ctrl-C reaches only
+this process, which kills it) and is started with ``posix_spawn``/``vfork`` (no ``fork()``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+
+from controllers.params import Params
+from rink_sim.sim.frames import TraceFrame
+from rink_sim.sim.scene import Scene
+from rink_sim.sim.trace import Trace
+
+logger = logging.getLogger(__name__)
+
+ROOT = Path(__file__).resolve().parents[2]
+"""The folder holding ``rink_sim`` and ``controllers``: first on the child's import path."""
+
+
+def supported() -> bool:
+    """Can this platform run the metrics process (POSIX file descriptors passed at spawn)?"""
+    return os.name == "posix" and hasattr(os, "set_blocking")
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(var, "1")  # one core for the child: the simulation has the other
+    return env
+
+
+_BLAS_SYMBOLS = (("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+                 ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
+                 ("openblas_get_num_threads64_", "openblas_set_num_threads64_"),
+                 ("openblas_get_num_threads", "openblas_set_num_threads"))
+
+
+def _openblas() -> list[tuple[Any, Any]]:
+    """``(get, set)`` thread-count functions of each OpenBLAS this process has loaded (numpy's,
+    scipy's), found in /proc/self/maps; empty where that cannot be read."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as fh:
+            paths = {line.split()[-1] for line in fh if "openblas" in line.lower()}
+    except OSError:
+        return []
+    found = []
+    for path in sorted(p for p in paths if p.startswith("/")):
+        try:
+            lib = ctypes.CDLL(path)  # loaded already: the same library, not a second copy
+        except OSError:
+            continue
+        for get, set_ in _BLAS_SYMBOLS:
+            if hasattr(lib, get) and hasattr(lib, set_):
+                found.append((getattr(lib, get), getattr(lib, set_)))
+                break
+    return found
+
+
+@contextlib.contextmanager
+def blas_threads(limit: int) -> Iterator[None]:
+    """At most ``limit`` OpenBLAS threads in this process inside the block, restored after.
+
+    While the metrics process has the second core, the simulation's BLAS calls (the density's
+    matrix products) must not wait on a second BLAS thread the child keeps from running: with
+    two threads the simulation ran ~35 % slower beside the child, with one ~2 % slower than
+    alone. The products are the same bits with any number of threads (OpenBLAS splits a matrix
+    product by rows and columns of the result, never along the summed axis; the traces are
+    compared in the tests and the benchmark)."""
+    changed = []
+    for get, set_ in _openblas():
+        with contextlib.suppress(Exception):
+            old = int(get())
+            if old > limit:
+                set_(limit)
+                changed.append((set_, old))
+    try:
+        yield
+    finally:
+        for set_, old in changed:
+            with contextlib.suppress(Exception):
+                set_(old)
+
+
+def trace_numbers(a: Any) -> np.ndarray:
+    """``a`` as the trace writes and reads it back: finite floats unchanged (``repr`` round
+    trips), -0.0 as 0.0, anything else NaN (an empty cell)."""
+    v = np.asarray(a, dtype=float)
+    return np.where(np.isfinite(v), v + 0.0, np.nan)
+
+
+_NO_PUCK = np.full(2, np.nan)
+
+
+def frame_values(fr: TraceFrame, attacker_ids: tuple[str, ...]
+                 ) -> tuple[int, int, int, bytes]:
+    """What :func:`rink_sim.analysis.metrics._frames` reads back from ``fr``'s trace rows, as
+    ``(frame, holder, n, values)``: the holder's attacker column or -1, the number of defenders
+    and the float64 bytes of
+    ``t``, the attackers (m, 2; NaN where absent: not written), the defenders (n, 2), the puck
+    row's position (NaN without one) and the centroids (n, 2) (:func:`decode_values`)."""
+    att = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2)
+    present = np.isfinite(att).all(axis=1)
+    holder = -1
+    if fr.puck_holder is not None and fr.puck_holder in attacker_ids:
+        j = attacker_ids.index(fr.puck_holder)
+        holder = j if present[j] else -1
+    puck = fr.puck if fr.puck_vel is not None and fr.puck is not None else _NO_PUCK
+    v = trace_numbers(np.concatenate([
+        (fr.t,), att.ravel(), np.asarray(fr.def_pos, dtype=float).ravel(),
+        np.asarray(puck, dtype=float).ravel(), np.asarray(fr.command.cent, dtype=float).ravel()]))
+    v[1:1 + att.size][~np.repeat(present, 2)] = np.nan
+    return int(fr.frame), holder, len(fr.defender_ids), v.tobytes()
+
+
+def decode_values(raw: bytes, m: int, n: int
+                  ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`frame_values`' bytes as ``(t, att, defenders, puck, cent)`` for m attackers and n
+    defenders."""
+    v = np.frombuffer(raw, dtype=float)
+    if v.size != 1 + 2 * m + 4 * n + 2:
+        raise ValueError(f"a frame of {v.size} numbers; {m} attackers and {n} defenders make "
+                         f"{1 + 2 * m + 4 * n + 2}")
+    a, d = 1 + 2 * m, 1 + 2 * m + 2 * n
+    return (float(v[0]), v[1:a].reshape(m, 2), v[a:d].reshape(n, 2), v[d:d + 2],
+            v[d + 2:].reshape(n, 2))
+
+
+@dataclass(frozen=True)
+class Precomputed:
+    """The child's first answer: the grid terms and the parameters it used (as the sidecar
+    holds them)."""
+
+    grid: Any  # rink_sim.analysis.grid_pass.GridSeries
+    params: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class MatchedChart:
+    """The child's second answer, for scenes with real defenders: the chart (format -> bytes)
+    and the times and matched distances it was drawn from."""
+
+    t: np.ndarray
+    matched: np.ndarray
+    chart: dict[str, bytes] | None
+
+
+def grid_for(pre: Precomputed | None, tr: Trace) -> Any:
+    """``pre``'s grid terms when they are those of trace ``tr`` (its frames, and the parameters
+    of its sidecar, which :func:`rink_sim.analysis.metrics.evaluate` uses), else None."""
+    if pre is None:
+        return None
+    if pre.params != (tr.meta or {}).get("params") or not np.array_equal(
+            pre.grid.frames, np.unique(tr["frame"])):
+        logger.warning("the metrics process evaluated other frames or parameters than the "
+                       "trace's; computing the metrics in this process")
+        return None
+    return pre.grid
+
+
+def chart_for(drawn: MatchedChart | None, metrics: Any) -> dict[str, bytes] | None:
+    """The chart ``drawn`` when it was drawn from exactly ``metrics``' times and matched
+    distances (:class:`rink_sim.analysis.metrics.Metrics`), else None (the caller draws it)."""
+    if drawn is None or drawn.chart is None:
+        return None
+    same = (np.array_equal(drawn.t, metrics.per_frame["t"])
+            and np.array_equal(drawn.matched, metrics.per_frame["matched_distance"],
+                               equal_nan=True))
+    return drawn.chart if same else None
+
+
+class MetricsProcess:
+    """Context manager: a child computing the grid terms of the frames :meth:`send` hands it.
+
+    Enter it before the run, :meth:`send` every frame, then :meth:`finish` for its
+    :class:`Precomputed` (None when it failed: the caller evaluates in-process) and
+    :meth:`chart`. Leaving the block kills the child if it still runs.
+    """
+
+    def __init__(self, scene: Scene, params: Params) -> None:
+        self.scene = scene
+        # the parameters as the sidecar will hold them (JSON), which evaluate reads back
+        self.params = json.loads(json.dumps(params.to_dict()))
+        self.attacker_ids = tuple(scene.attacker_ids)
+        self.failed: str | None = None
+        self._feed: Any = None
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._log: Any = None
+
+    def __enter__(self) -> MetricsProcess:
+        from rink_sim.render.feed import FrameFeed
+
+        try:
+            setup = pickle.dumps({"scene": self.scene, "params": self.params,
+                                  "chart": self.scene.defenders_real is not None},
+                                 protocol=pickle.HIGHEST_PROTOCOL)
+            self._feed = feed = FrameFeed(capacity=max(16 << 20, 4 * len(setup)))
+            self._log = tempfile.TemporaryFile()
+            self._proc = subprocess.Popen(
+                [sys.executable, "-P", "-m", "rink_sim.runs.metricworker",
+                 *(str(fd) for fd in feed.child_fds)],
+                pass_fds=feed.child_fds, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                stderr=self._log, close_fds=True, process_group=0, env=_child_env())
+            feed.spawned()
+            feed.send(setup)
+        except Exception as e:  # no child: the metrics run here after the run
+            self._fail(f"cannot start the metrics process: {e}")
+        except BaseException:
+            self._stop()
+            raise
+        return self
+
+    def send(self, fr: TraceFrame) -> None:
+        """Hand one frame to the child (nothing once it has failed)."""
+        if self.failed is not None:
+            return
+        if fr.attacker_ids != self.attacker_ids:
+            self._fail("a frame's attackers are not the scene's")
+            return
+        from rink_sim.render.feed import FeedClosed
+
+        try:
+            self._feed.send_object(frame_values(fr, self.attacker_ids))
+        except FeedClosed:
+            self._fail(self._died())
+
+    def finish(self) -> Precomputed | None:
+        """End the stream and wait for the child's grid terms; None (and :attr:`failed` says
+        why, in a warning) when there are none."""
+        if self.failed is not None:
+            return None
+        from rink_sim.render.feed import FeedClosed
+
+        try:
+            self._feed.end()
+        except FeedClosed:
+            self._fail(self._died())
+            return None
+        got = self._answer()
+        return got if isinstance(got, Precomputed) else None
+
+    def chart(self) -> MatchedChart | None:
+        """The matched chart the child draws after the grid terms (None without real
+        defenders or when it failed); waits for the child to exit."""
+        if self.failed is not None or self._proc is None:
+            return None
+        got = self._answer() if self.scene.defenders_real is not None else None
+        if self._proc is not None and self._proc.wait() != 0:
+            self._fail(self._died())
+            return None
+        return got if isinstance(got, MatchedChart) else None
+
+    def _answer(self) -> Any:
+        """The child's next pickled answer on its stdout (None, failed, at its end)."""
+        assert self._proc is not None and self._proc.stdout is not None
+        try:
+            return pickle.load(self._proc.stdout)
+        except EOFError:
+            self._fail(self._died())
+        except Exception as e:
+            self._fail(f"the metrics process answered unreadably: {e}")
+        return None
+
+    def _died(self) -> str:
+        assert self._proc is not None
+        try:
+            code = self._proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            code = self._proc.wait()
+        said = ""
+        with contextlib.suppress(OSError, ValueError):
+            self._log.seek(0)
+            lines = self._log.read()[-2000:].decode("utf-8", "replace").strip().splitlines()
+            said = lines[-1].strip() if lines else ""
+        return f"the metrics process failed (exit status {code}){': ' + said if said else ''}"
+
+    def _fail(self, why: str) -> None:
+        self.failed = why
+        logger.warning("%s; computing the metrics in this process", why)
+        self._stop()
+
+    def _stop(self) -> None:
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            with contextlib.suppress(OSError):
+                proc.kill()
+            with contextlib.suppress(OSError):
+                proc.wait()
+            if proc.stdout is not None:
+                proc.stdout.close()
+        if self._feed is not None:
+            self._feed.close()
+            self._feed = None
+        if self._log is not None:
+            with contextlib.suppress(OSError):
+                self._log.close()
+            self._log = None
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self._stop()
