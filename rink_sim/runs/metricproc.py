@@ -209,6 +209,9 @@ class MetricsProcess:
     :meth:`chart`. Leaving the block kills the child if it still runs.
     """
 
+    WORKER = "rink_sim.runs.metricworker"
+    """The child's module (``python -m``)."""
+
     def __init__(self, scene: Scene, params: Params) -> None:
         self.scene = scene
         # the parameters as the sidecar will hold them (JSON), which evaluate reads back
@@ -218,6 +221,11 @@ class MetricsProcess:
         self._feed: Any = None
         self._proc: subprocess.Popen[bytes] | None = None
         self._log: Any = None
+
+    @property
+    def pid(self) -> int | None:
+        """The child's process id while it runs."""
+        return self._proc.pid if self._proc is not None else None
 
     def __enter__(self) -> MetricsProcess:
         from rink_sim.render.feed import FrameFeed
@@ -229,7 +237,7 @@ class MetricsProcess:
             self._feed = feed = FrameFeed(capacity=max(16 << 20, 4 * len(setup)))
             self._log = tempfile.TemporaryFile()
             self._proc = subprocess.Popen(
-                [sys.executable, "-P", "-m", "rink_sim.runs.metricworker",
+                [sys.executable, "-P", "-m", self.WORKER,
                  *(str(fd) for fd in feed.child_fds)],
                 pass_fds=feed.child_fds, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                 stderr=self._log, close_fds=True, process_group=0, env=_child_env())

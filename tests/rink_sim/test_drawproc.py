@@ -200,13 +200,15 @@ def test_cli_run_whose_drawing_process_dies_exits_2_with_one_line(tmp_path, monk
 
 
 def test_a_headless_run_imports_no_drawing_code(tmp_path):
+    # (the frames' shared-memory feed, stdlib only, carries frames to the metrics process)
     import subprocess
     import sys
 
     code = ("import sys\nfrom rink_sim.cli.main import main\n"
             f"main(['run', '--scene', 'finland', '--no-video', '--duration', '0.3', '-q', "
             f"'--trace', {str(tmp_path / 't.csv')!r}])\n"
-            "print(sorted(m for m in sys.modules if m.startswith(('rink_sim.render', 'PIL'))))")
+            "print(sorted(m for m in sys.modules if m.startswith(('rink_sim.render', 'PIL'))\n"
+            "             and m not in ('rink_sim.render', 'rink_sim.render.feed')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env=dict(os.environ, PYTHONPATH=str(drawproc.ROOT)),
                          cwd=tmp_path).stdout

@@ -1,0 +1,178 @@
+"""The metrics process (rink_sim.runs.metricproc) changes no number and never breaks a run.
+
+* :func:`frame_values` hands the child exactly what the trace file will hold (compared with
+  the trace read back, -0.0, absent attackers and the puck holder included);
+* ``run`` headless with the metrics process writes the very bytes ``--one-process`` writes
+  (metrics JSON but its trace path, metrics CSV, deviation CSV, the matched chart, the printed
+  table), and those are what ``evaluate`` of the trace file gives afterwards;
+* a child that cannot start, fails at once or is killed mid-run costs one warning and the
+  metrics are computed in this process, the same bytes; Ctrl-C kills the child.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from real_data import REAL, require_real
+
+from controllers.params import Params
+from rink_sim.analysis.metrics import _frames, evaluate_trace
+from rink_sim.analysis.metrics_io import format_table
+from rink_sim.cli.main import main
+from rink_sim.runs import metricproc
+from rink_sim.runs.metricproc import MetricsProcess, decode_values, frame_values
+from rink_sim.runs.runner import RunOutputs, run_scene
+from rink_sim.sim.scene import load_scene
+from rink_sim.sim.simulation import Simulation
+from rink_sim.sim.trace import trace_from_frames
+
+pytestmark = pytest.mark.skipif(not metricproc.supported(), reason="POSIX only")
+
+LONG_PP = "2022-02-12 Switzerland at ROC/2022-02-12 Switzerland at ROC P3 PP3.csv"
+
+
+def test_frame_values_are_the_trace_numbers():
+    scene = load_scene("finland")
+    frames = list(Simulation(scene, duration=1.0))
+    # an absent attacker, a -0.0 and a half-known attacker in one frame
+    fr = frames[3]
+    att, pos, cent = fr.att_pos.copy(), fr.def_pos.copy(), fr.command.cent.copy()
+    att[1] = np.nan
+    att[2, 0] = np.nan
+    pos[0, 1] = -0.0
+    cent[1, 0] = -0.0
+    frames[3] = replace(fr, att_pos=att, def_pos=pos, command=replace(fr.command, cent=cent))
+    got = [frame_values(f, tuple(scene.attacker_ids)) for f in frames]
+    fr_ = _frames(trace_from_frames(frames), scene)
+    m = len(scene.attacker_ids)
+    for k, (frame, holder, n, raw) in enumerate(got):
+        t, att, d, puck, cent = decode_values(raw, m, n)
+        assert frame == fr_.frames[k] and holder == fr_.holder[k]
+        for a, b in ((t, fr_.t[k]), (att, fr_.att[k]), (d, fr_.defenders[k]),
+                     (puck, fr_.puck[k]), (cent, fr_.cent[k])):
+            assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
+    assert fr_.holder.max() >= 0  # the holder was exercised
+
+
+def run(tmp: Path, scene: str, *extra: str, capsys) -> dict[str, bytes]:
+    tmp.mkdir()
+    code = main(["run", "--scene", scene, "--no-video", "-q", "--trace", str(tmp / "t.trace.csv"),
+                 *extra])
+    assert code == 0
+    out = capsys.readouterr().out
+    files = {p.name: p.read_bytes() for p in sorted(tmp.iterdir()) if "trace" not in p.name}
+    doc = json.loads(files["t.metrics.json"])
+    doc.pop("trace")
+    files["t.metrics.json"] = json.dumps(doc, sort_keys=True).encode()
+    files["stdout"] = "\n".join(line for line in out.splitlines() if not line.startswith(
+        ("simulated ", "  trace", "  metrics"))).encode()
+    return files
+
+
+def same_as_one_process(tmp_path: Path, scene: str, capsys, duration: str = "2") -> None:
+    two = run(tmp_path / "two", scene, "--duration", duration, capsys=capsys)
+    one = run(tmp_path / "one", scene, "--duration", duration, "--one-process", capsys=capsys)
+    assert two.keys() == one.keys()
+    for name in two:
+        assert two[name] == one[name], name
+    m = evaluate_trace(tmp_path / "two" / "t.trace.csv", load_scene(scene))
+    table = format_table(m).replace(f"metrics of {m.trace_path.name}", "")
+    assert table.encode() in two["stdout"].replace(b"metrics of t.trace.csv", b"")
+
+
+def test_same_bytes_as_one_process_finland(tmp_path, capsys):
+    same_as_one_process(tmp_path, "finland", capsys)
+
+
+def test_same_bytes_as_one_process_power_play(tmp_path, capsys):
+    require_real()
+    from rink_sim.data.bdc import import_bdc
+    from rink_sim.sim.scene import save_scene
+
+    path = tmp_path / "pp.json"
+    save_scene(import_bdc(REAL / LONG_PP, start=30.0, end=34.0), path)
+    same_as_one_process(tmp_path, str(path), capsys, duration="4")
+    assert (tmp_path / "two" / "t.matched.png").exists()  # drawn by the child, same bytes
+
+
+def test_the_metrics_process_did_the_grid_terms(tmp_path, monkeypatch):
+    """Not a silent fallback: the run's grid terms come from the child."""
+    got = {}
+    real_finish = MetricsProcess.finish
+
+    def finish(self):
+        got["pre"] = pre = real_finish(self)
+        return pre
+
+    monkeypatch.setattr(MetricsProcess, "finish", finish)
+    assert main(["run", "--scene", "finland", "--no-video", "-q", "--duration", "1",
+                 "--trace", str(tmp_path / "t.trace.csv")]) == 0
+    assert got["pre"] is not None and len(got["pre"].grid.frames) == 31
+
+
+@pytest.mark.parametrize("how", ["no start", "fails at once", "killed mid-run"])
+def test_a_failing_child_falls_back(tmp_path, capsys, caplog, monkeypatch, how):
+    if how == "no start":
+        def refuse(*args, **kwargs):
+            raise OSError("no processes left")
+
+        monkeypatch.setattr(metricproc.subprocess, "Popen", refuse)
+    elif how == "fails at once":
+        monkeypatch.setattr(MetricsProcess, "WORKER", "rink_sim.no_such_module")
+    else:
+        real_send = MetricsProcess.send
+
+        def send(self, fr):
+            if fr.frame == 10 and self.pid is not None:
+                os.kill(self.pid, signal.SIGKILL)
+            real_send(self, fr)
+
+        monkeypatch.setattr(MetricsProcess, "send", send)
+    with caplog.at_level(logging.WARNING, logger="rink_sim.runs.metricproc"):
+        two = run(tmp_path / "two", "finland", "--duration", "1", capsys=capsys)
+    warned = [r.getMessage() for r in caplog.records if r.name == "rink_sim.runs.metricproc"]
+    assert len(warned) == 1 and "computing the metrics in this process" in warned[0]
+    one = run(tmp_path / "one", "finland", "--duration", "1", "--one-process", capsys=capsys)
+    assert two == one
+
+
+def test_ctrl_c_kills_the_child(tmp_path):
+    scene = load_scene("finland")
+    pids = []
+
+    def observe(fr):
+        mp.send(fr)
+        if fr.frame == 5:
+            pids.append(mp.pid)
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt), MetricsProcess(scene, Params()) as mp:
+        run_scene(scene, RunOutputs(trace=tmp_path / "t.trace.csv"), duration=1.0,
+                  progress=False, observe=observe)
+    assert pids and pids[0] is not None
+    with pytest.raises(ChildProcessError):  # reaped: not running, not a zombie
+        os.waitpid(pids[0], os.WNOHANG)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_answers_for_other_frames_are_not_used(tmp_path):
+    scene = load_scene("finland")
+    with MetricsProcess(scene, Params()) as mp:
+        frames = list(Simulation(scene, duration=0.5))
+        for fr in frames[:-1]:  # one frame short of the trace
+            mp.send(fr)
+        pre = mp.finish()
+        assert mp.chart() is None  # finland has no real defenders
+    tr = trace_from_frames(frames, meta={"params": Params().to_dict()})
+    assert pre is not None and metricproc.grid_for(pre, tr) is None
+    tr_short = trace_from_frames(frames[:-1], meta={"params": Params().to_dict()})
+    assert metricproc.grid_for(pre, tr_short) is pre.grid
+    other = trace_from_frames(frames[:-1], meta={"params": Params(p=5.0).to_dict()})
+    assert metricproc.grid_for(pre, other) is None
