@@ -108,12 +108,12 @@ def rows() -> list[Any]:
         np.float64(1e308) * np.float64(10.0)  # overflow: a RuntimeWarning
 
     def ctrl_c_metrics(tmp: Path, mp: pytest.MonkeyPatch) -> list[str]:
-        from rink_sim.analysis import metrics_io
+        from rink_sim.analysis import metrics
 
         def stop(*a: Any, **k: Any) -> Any:
             raise KeyboardInterrupt
 
-        mp.setattr(metrics_io, "evaluate_trace", stop)
+        mp.setattr(metrics, "evaluate", stop)
         return good_run()(tmp, mp)
 
     def sweep_ctrl_c(tmp: Path, mp: pytest.MonkeyPatch) -> list[str]:
