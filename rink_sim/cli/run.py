@@ -76,9 +76,9 @@ def add_parsers(sub: Any) -> None:
     )
     sp.add_argument("--no-video", action="store_true", help="skip the MP4 (headless, fastest)")
     sp.add_argument("--one-process", action="store_true",
-                    help="draw the video in this process instead of a second one (the same "
-                    "MP4; the second process is faster on idle cores, this on a machine whose "
-                    "cores are busy with other work)")
+                    help="draw the video (headless: compute the metrics) in this process "
+                    "instead of a second one (the same files; the second process is faster on "
+                    "idle cores, this on a machine whose cores are busy with other work)")
     sp.add_argument(
         "--snapshot",
         type=nonneg_float("--snapshot"),
@@ -253,9 +253,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         proc = None
         if video is None and not args.no_metrics and not args.one_process:
-            from rink_sim.runs.metricproc import MetricsProcess, blas_threads, supported
+            from rink_sim.runs.metricproc import MetricsProcess, blas_threads, worthwhile
 
-            if supported():  # the grid terms in a second process while this one simulates
+            frames = scene.n_frames if args.duration is None else min(
+                scene.n_frames, int(args.duration * scene.fps) + 1)
+            if worthwhile(frames):  # the grid terms in a second process while it simulates
                 proc = stack.enter_context(MetricsProcess(scene, params))
         with blas_threads(1) if proc is not None else contextlib.nullcontext():
             res = run_scene(scene, outputs, observe=proc.send if proc is not None else None,

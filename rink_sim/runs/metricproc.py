@@ -47,9 +47,23 @@ ROOT = Path(__file__).resolve().parents[2]
 """The folder holding ``rink_sim`` and ``controllers``: first on the child's import path."""
 
 
+MIN_FRAMES = 1200
+"""Runs of fewer frames evaluate in this process: the child needs ~1 s to start (Python, numpy,
+numba and its kernel), about what 1,200 frames take to simulate, so on a shorter run the
+simulation would wait for it (finland, 721 frames: 2.45 s with it against 2.2 s without)."""
+
+
 def supported() -> bool:
     """Can this platform run the metrics process (POSIX file descriptors passed at spawn)?"""
     return os.name == "posix" and hasattr(os, "set_blocking")
+
+
+def worthwhile(frames: int) -> bool:
+    """Is a metrics process worth starting for a headless run of ``frames`` frames: the
+    platform supports it, this process may use two CPUs, and the run is long enough
+    (:data:`MIN_FRAMES`)?"""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return supported() and (cpus or 1) >= 2 and frames >= MIN_FRAMES
 
 
 def _child_env() -> dict[str, str]:

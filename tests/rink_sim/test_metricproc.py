@@ -38,6 +38,24 @@ pytestmark = pytest.mark.skipif(not metricproc.supported(), reason="POSIX only")
 LONG_PP = "2022-02-12 Switzerland at ROC/2022-02-12 Switzerland at ROC P3 PP3.csv"
 
 
+@pytest.fixture(autouse=True)
+def short_runs_too(monkeypatch):
+    """The suite's runs are short: let them start the metrics process all the same."""
+    monkeypatch.setattr(metricproc, "MIN_FRAMES", 0)
+
+
+def test_short_runs_stay_in_one_process(tmp_path, monkeypatch):
+    monkeypatch.setattr(metricproc, "MIN_FRAMES", 100)
+
+    def no_child(self):
+        raise AssertionError("a 31-frame run started the metrics process")
+
+    monkeypatch.setattr(MetricsProcess, "__enter__", no_child)
+    assert main(["run", "--scene", "finland", "--no-video", "-q", "--duration", "1",
+                 "--trace", str(tmp_path / "t.trace.csv")]) == 0
+    assert (tmp_path / "t.metrics.json").exists()
+
+
 def test_frame_values_are_the_trace_numbers():
     scene = load_scene("finland")
     frames = list(Simulation(scene, duration=1.0))
