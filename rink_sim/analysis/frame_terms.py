@@ -13,6 +13,10 @@ evaluates exactly the same formulas, in the same order of floating-point operati
   defenders in the house) computed for every frame at once: elementwise formulas, so batching
   them over frames changes nothing.
 
+:meth:`CoverageFrames.grid_terms` gives a frame's J, house protection and centroid error at once,
+from the compiled pass of :mod:`rink_sim.analysis.frame_jit` when :func:`kernel` offers it (the
+same bits) or from :meth:`CoverageFrames.frame`, the numpy reference.
+
 J is the one sum whose order is chosen here: ``sum(best * mass)`` is numpy's pairwise sum, the
 same on every machine. ``np.dot`` (BLAS) splits the sum across its threads, so its last bits
 depended on the number of BLAS threads (a 2-core machine and a single-threaded Dask worker gave
