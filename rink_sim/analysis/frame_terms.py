@@ -72,7 +72,7 @@ def kernel(frames: int | None = None) -> ModuleType | None:
         import logging
 
         logging.getLogger(__name__).warning(
-            "compiling the metrics' grid kernel with numba: once per installation, ~10 s; "
+            "compiling the metrics' grid kernel with numba: once per installation, a few seconds; "
             "later runs load it from the cache")
     return frame_jit
 
