@@ -4,9 +4,18 @@ The hot loops of :mod:`rink_sim.sim.world` touch every body several times per ph
 pymunk's ``Body`` properties build a ``Vec2d`` for every read. These helpers call the same
 Chipmunk functions the properties wrap, so they read and write exactly the same doubles, and fall
 back to the properties when pymunk's layout differs.
+
+* :func:`get_pos`, :func:`get_vel`, :func:`set_vel`, :func:`set_force`: one body at a time.
+* :func:`handle`, :func:`set_vel_h`, :func:`set_force_h`: the same writes on a handle taken once
+  (Chipmunk's body pointer), without a Python call in between per write.
+* :class:`SpaceState`: every body's position and velocity in one Chipmunk call
+  (``pymunk.batch``), as one flat list of Python floats.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import pymunk
 
@@ -14,6 +23,11 @@ try:  # the C functions pymunk's Body properties wrap: the same doubles, without
     from pymunk._chipmunk import lib as _cp
 except ImportError:  # another pymunk layout: the public properties (same numbers, slower)
     _cp = None
+
+try:  # one call for many bodies (pymunk >= 7.1; "experimental" upstream, hence the fallback)
+    from pymunk import batch as _batch
+except ImportError:
+    _batch = None
 
 
 def get_pos(body: pymunk.Body) -> tuple[float, float]:
@@ -44,3 +58,119 @@ def set_force(body: pymunk.Body, fx: float, fy: float) -> None:
         body.force = (fx, fy)
     else:
         _cp.cpBodySetForce(body._body, (fx, fy))
+
+
+# ---------------------------------------------------------------- handles
+def handle(body: pymunk.Body) -> Any:
+    """What :func:`set_vel_h` and :func:`set_force_h` write through: Chipmunk's body pointer,
+    or the body itself when the C functions are not reachable."""
+    return body if _cp is None else body._body
+
+
+def _set_vel_prop(body: pymunk.Body, v: tuple[float, float]) -> None:
+    body.velocity = v
+
+
+def _set_force_prop(body: pymunk.Body, f: tuple[float, float]) -> None:
+    body.force = f
+
+
+def writers() -> tuple[Callable[[Any, tuple[float, float]], None],
+                       Callable[[Any, tuple[float, float]], None]]:
+    """``(set_vel_h, set_force_h)``: ``set_vel_h(handle(body), (vx, vy))`` writes what
+    ``body.velocity = (vx, vy)`` would, likewise the force (looked up at each call, so a
+    patched ``_cp`` takes effect)."""
+    if _cp is None:
+        return _set_vel_prop, _set_force_prop
+    return _cp.cpBodySetVelocity, _cp.cpBodySetForce
+
+
+# ---------------------------------------------------------------- every body at once
+class SpaceState:
+    """Positions and velocities of every body in ``space``, read in one call.
+
+    :meth:`read` returns one flat list of Python floats, ``x, y, vx, vy`` per body in an order
+    of its own; :meth:`offsets` says where each body's four values start. The order is the
+    space's native one (``pymunk.batch``), which adding or removing bodies changes: call
+    :meth:`refresh` after any such change, before the next :meth:`read`. The doubles are the
+    ones the bodies' properties return.
+    """
+
+    def __init__(self, space: pymunk.Space) -> None:
+        self.space = space
+        self._index: dict[int, int] = {}
+        self._bodies: list[pymunk.Body] = []
+        self._state_fields: Any = None
+        if _batch is not None:
+            fields = _batch.BodyFields
+            self._state_fields = fields.POSITION | fields.VELOCITY
+            self._id_fields = fields.BODY_ID
+            self._buf = _batch.Buffer()
+            self._ids = _batch.Buffer()
+            layout = _batch.get_body_layout(self._state_fields)
+            if (layout[fields.POSITION], layout[fields.VELOCITY]) != ((0, 2), (2, 2)):
+                self._state_fields = None  # a layout this class does not know: per body
+        self._direct = self._direct_reader() if self.batched else None
+        self.refresh()
+
+    def _direct_reader(self) -> Callable[[], list[float]] | None:
+        """:meth:`read` without ``pymunk.batch.get_space_bodies``' per-call set-up: the very
+        Chipmunk iteration it runs, on a request built once (None when pymunk's internals are
+        not the ones this was written against: then the public call)."""
+        try:
+            from pymunk._chipmunk import ffi, lib
+
+            data = ffi.new("pmBatchedData *")
+            data.fields = self._state_fields.value
+            data.floatArray = self._buf._float_arr
+            data.intArray = self._buf._int_arr
+            each, space = lib.cpSpaceEachBody, self.space._space
+            func = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
+            floats, unpack = self._buf._float_arr, ffi.unpack
+        except Exception:  # any other layout: the public API
+            return None
+
+        def read() -> list[float]:
+            floats.num = 0
+            each(space, func, data)
+            return unpack(floats.arr, floats.num)  # type: ignore[no-any-return]
+
+        return read
+
+    @property
+    def batched(self) -> bool:
+        """True when one Chipmunk call reads every body (``pymunk.batch``)."""
+        return _batch is not None and self._state_fields is not None
+
+    def refresh(self) -> None:
+        """Learn the order :meth:`read` returns the bodies in (after bodies came or went)."""
+        if self.batched:
+            self._ids.clear()
+            _batch.get_space_bodies(self.space, self._id_fields, self._ids)
+            order = memoryview(self._ids.int_buf()).cast("P").tolist()
+            self._index = {bid: i for i, bid in enumerate(order)}
+        else:
+            self._bodies = list(self.space.bodies)
+            self._index = {id(b): i for i, b in enumerate(self._bodies)}
+
+    def offsets(self, bodies: Sequence[pymunk.Body]) -> list[int]:
+        """Where each of ``bodies`` (all in the space) starts in :meth:`read`'s list."""
+        key: Callable[[pymunk.Body], int] = (
+            (lambda b: b.id) if self.batched else id  # type: ignore[assignment]
+        )
+        return [4 * self._index[key(b)] for b in bodies]
+
+    def read(self) -> list[float]:
+        """``[x, y, vx, vy]`` of every body, concatenated, in :meth:`refresh`'s order."""
+        if self._direct is not None:
+            return self._direct()
+        if self.batched:
+            buf = self._buf
+            buf.clear()
+            _batch.get_space_bodies(self.space, self._state_fields, buf)
+            return memoryview(buf.float_buf()).cast("d").tolist()
+        out: list[float] = []
+        for b in self._bodies:
+            p, v = b.position, b.velocity
+            out += (p.x, p.y, v.x, v.y)
+        return out

@@ -296,6 +296,8 @@ class Rink:
             ConfigError: ``margin`` is negative or too large for this rink's corners.
         """
         pts = np.array(points, dtype=float).reshape(-1, 2)
+        if len(pts) <= 32 and self._surely_unchanged(pts.tolist(), margin):
+            return pts  # a fresh array already, equal to what the projection would return
         lo, hi_x, hi_y, rho = self._clamp_region(margin)
         q = np.column_stack([np.clip(pts[:, 0], lo, hi_x), np.clip(pts[:, 1], lo, hi_y)])
         d = pts - q
@@ -304,6 +306,35 @@ class Rink:
         out = pts.copy()
         out[outside] = q[outside] + d[outside] * (rho / n[outside])[:, None]
         return out
+
+    def _surely_unchanged(self, rows: list[list[float]], margin: float) -> bool:
+        """True when :meth:`clamp_inside` leaves every row as it is, by a scalar test: NaN in
+        the row, or inside the core box along one axis and within ``rho − 1e-9`` of it along
+        the other (:meth:`clamp_box`; the distance to the box is then that one coordinate's
+        ``|d| < rho``, whatever the rounding). False is no verdict (raises ConfigError for a
+        margin :meth:`clamp_inside` does not allow)."""
+        lo, hi_x, hi_y, lo_r, hx_r, hy_r = self._unchanged_box(margin)
+        for x, y in rows:
+            if x != x or y != y:  # NaN: the projection keeps the row
+                continue
+            if not ((lo <= x <= hi_x and lo_r <= y <= hy_r)
+                    or (lo <= y <= hi_y and lo_r <= x <= hx_r)):
+                return False
+        return True
+
+    @cached_property
+    def _unchanged_boxes(self) -> dict[float, tuple[float, ...]]:
+        return {}
+
+    def _unchanged_box(self, margin: float) -> tuple[float, ...]:
+        """``(lo, hi_x, hi_y, lo - r, hi_x + r, hi_y + r)`` of :meth:`clamp_box` with a slack
+        of 1e-9 m, kept per margin."""
+        box = self._unchanged_boxes.get(margin)
+        if box is None:
+            lo, hi_x, hi_y, rho = self.clamp_box(margin, slack=1e-9)
+            box = (lo, hi_x, hi_y, lo - rho, hi_x + rho, hi_y + rho)
+            self._unchanged_boxes[margin] = box
+        return box
 
     def _clamp_region(self, margin: float) -> tuple[float, float, float, float]:
         """``(lo, hi_x, hi_y, rho)`` of :meth:`clamp_inside`: the core box ``[lo, hi_x] × [lo,

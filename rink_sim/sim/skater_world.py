@@ -22,6 +22,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pymunk
 
+from rink_sim.sim.bodies import writers
 from rink_sim.sim.rink import Rink
 from rink_sim.sim.skater import MODE_NAMES, SkaterControl, wrap
 from rink_sim.sim.world import World, WorldParams
@@ -81,27 +82,30 @@ class SkaterWorld(World):
         u, targets, present, n, dt = self._begin_frame(u_cmd, attacker_targets, frame_dt)
         control = self.control
         ul = u.tolist()
-        live = [(body, float(targets[j, 0]), float(targets[j, 1]))
-                for j, body in enumerate(self.attacker_bodies) if present[j]]
-        defenders = self.defender_bodies
+        live = self._live_attackers(targets, present)
+        set_vel, set_force = writers()
+        handles = self._def_handles
+        st = self._state.read()
+        off = self._def_off
+        pos = [(st[o], st[o + 1]) for o in off]
+        vel = [(st[o + 2], st[o + 3]) for o in off]
+        step, hypot = self.space.step, math.hypot
         for k in range(n):
             left = (n - k) * dt
-            for body, tx, ty in live:
-                x, y = body.position
-                body.velocity = ((tx - x) / left, (ty - y) / left)
-            for i, body in enumerate(defenders):
-                vx, vy = body.velocity
+            for _, h, tx, ty, o in live:
+                set_vel(h, ((tx - st[o]) / left, (ty - st[o + 1]) / left))
+            for i, h in enumerate(handles):
+                vx, vy = vel[i]
                 fx, fy = control.step(i, vx, vy, ul[i][0], ul[i][1], dt)
-                self.max_force_applied = max(self.max_force_applied, math.hypot(fx, fy))
-                body.force = (fx, fy)
-            before = [(b.position.x, b.position.y) for b in defenders]
-            self.space.step(dt)
-            self._enforce_limits(before)
+                self.max_force_applied = max(self.max_force_applied, hypot(fx, fy))
+                set_force(h, (fx, fy))
+            step(dt)
+            st = self._state.read()
+            pos, vel = self._enforce_limits(pos, st)
             if observer is not None:
                 observer(self)
-        for body, tx, ty in live:
-            body.position = (tx, ty)
-            self.space.reindex_shapes_for_body(body)
+                st, pos, vel = self._reread()
+        self._place_attackers(live)
 
 
 def make_world(rink: Rink, n_defenders: int, attacker_ids: Sequence[str],

@@ -79,49 +79,111 @@ def _f(v: float) -> str:
     return repr(v)
 
 
+_SPECIAL = {"nan": "", "inf": "", "-inf": "", "-0.0": "0.0"}
+"""What :func:`_f` writes instead of ``repr``: nothing for non-finite values, never ``-0.0``."""
+
+
 def _fs(values: Iterable[float]) -> list[str]:
-    """:func:`_f` of each of ``values`` (Python floats, e.g. from ``ndarray.tolist()``)."""
-    isfinite = math.isfinite
-    return ["" if not isfinite(v) else "0.0" if v == 0.0 else repr(v) for v in values]
+    """:func:`_f` of each of ``values`` (Python floats, e.g. from ``ndarray.tolist()``).
+
+    One ``repr`` of the whole list: CPython writes each element with ``repr(float)``, so the
+    pieces are exactly the elements' reprs (no float's repr holds ``", "``), then ``nan``,
+    ``inf`` and ``-0.0`` are mapped as :func:`_f` maps them."""
+    vals = values if type(values) is list else list(values)
+    if not vals:
+        return []
+    if not all(type(v) is float for v in vals):  # an int or numpy scalar repr()s differently
+        return [_f(v) for v in vals]
+    text = repr(vals)[1:-1]
+    # "nan" and "inf" are the only reprs with an "n"; "-0.0" is a whole piece only when a ", "
+    # follows it or the text ends with it ("-0.01" is not)
+    if "n" in text or "-0.0, " in text or text.endswith("-0.0"):
+        special = _SPECIAL
+        return [special.get(tok, tok) for tok in text.split(", ")]
+    return text.split(", ")
 
 
 def frame_rows(fr: TraceFrame) -> Iterator[list[str]]:
     """The CSV rows of one frame: the attackers present, the defenders, then the puck when the
     controller was given it.
 
-    Every float is written by :func:`_f`; the arrays are turned into Python floats once per frame
-    (``tolist``), which is what ``float(v)`` of each element gives."""
-    frame, t = str(fr.frame), _f(fr.t)
-    att = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2)
-    present = np.flatnonzero(np.isfinite(att).all(axis=1)).tolist()
-    if present:
-        a_xy = _fs(att[present].ravel().tolist())
-        a_v = _fs(np.asarray(fr.att_vel, dtype=float).reshape(-1, 2)[present].ravel().tolist())
-        ids, holder = fr.attacker_ids, fr.puck_holder
-        for r, j in enumerate(present):
-            pid = ids[j]
-            yield [
-                frame, t, "attack", pid, a_xy[2 * r], a_xy[2 * r + 1], a_v[2 * r],
-                a_v[2 * r + 1], "1" if pid == holder else "0", "", "", "", "", "", "", "", "",
-            ]  # fmt: skip
+    Every float is written by :func:`_f` (through :func:`_fs`, all of a frame's floats at
+    once); the arrays are turned into Python floats once per frame (``tolist``), which is what
+    ``float(v)`` of each element gives."""
+    return iter(_rows(fr))
+
+
+def _rows(fr: TraceFrame) -> list[list[str]]:
+    frame = str(fr.frame)
+    att = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2).tolist()
+    isfinite = math.isfinite
+    present = [j for j, (x, y) in enumerate(att) if isfinite(x) and isfinite(y)]
     c = fr.command
     n = len(fr.defender_ids)
-    cols = _fs(np.concatenate([
+    cols = np.concatenate([
         np.asarray(a, dtype=float).reshape(n, -1)
         for a in (fr.def_pos, fr.def_vel, c.u, c.u_nom, c.cent, c.h)
-    ], axis=1).ravel().tolist())  # per defender: x y vx vy ux uy nx ny cx cy h
+    ], axis=1).ravel().tolist()  # per defender: x y vx vy ux uy nx ny cx cy h
+    floats = [float(fr.t)]
+    if present:
+        vel = np.asarray(fr.att_vel, dtype=float).reshape(-1, 2).tolist()
+        for j in present:
+            floats += att[j]
+            floats += vel[j]
+    floats += cols
+    puck = fr.puck_vel is not None and fr.puck is not None
+    if puck:
+        floats += (float(fr.puck[0]), float(fr.puck[1]), float(fr.puck_vel[0]),
+                   float(fr.puck_vel[1]))  # type: ignore[index]
+    v = _fs(floats)
+    t = v[0]
+    rows: list[list[str]] = []
+    ids, holder = fr.attacker_ids, fr.puck_holder
+    k = 1
+    for j in present:
+        pid = ids[j]
+        rows.append([
+            frame, t, "attack", pid, v[k], v[k + 1], v[k + 2], v[k + 3],
+            "1" if pid == holder else "0", "", "", "", "", "", "", "", "",
+        ])  # fmt: skip
+        k += 4
     for i, pid in enumerate(fr.defender_ids):
         target = fr.passcut_target[i]
-        v = cols[11 * i: 11 * i + 11]
-        yield [
-            frame, t, "defense", pid, v[0], v[1], v[2], v[3], "0", v[4], v[5], v[6], v[7], v[8],
-            v[9], target if target is not None else "", v[10] if target is not None else "",
-        ]  # fmt: skip
-    if fr.puck_vel is not None and fr.puck is not None:
-        yield [
-            frame, t, "puck", "puck", _f(fr.puck[0]), _f(fr.puck[1]), _f(fr.puck_vel[0]),
-            _f(fr.puck_vel[1]), "0", "", "", "", "", "", "", "", "",
-        ]  # fmt: skip
+        rows.append([
+            frame, t, "defense", pid, v[k], v[k + 1], v[k + 2], v[k + 3], "0", v[k + 4],
+            v[k + 5], v[k + 6], v[k + 7], v[k + 8], v[k + 9],
+            target if target is not None else "", v[k + 10] if target is not None else "",
+        ])  # fmt: skip
+        k += 11
+    if puck:
+        rows.append([frame, t, "puck", "puck", v[k], v[k + 1], v[k + 2], v[k + 3], "0",
+                     "", "", "", "", "", "", "", ""])
+    return rows
+
+
+_PLAIN: dict[str, bool] = {}
+"""Strings known to need no CSV quoting (or known to need it: False)."""
+
+
+def _plain(text: str) -> bool:
+    """True when ``csv.writer`` (QUOTE_MINIMAL, ``,``, ``"``, ``\\n``) writes ``text`` as is:
+    no delimiter, quote, line break or other control character in it."""
+    ok = _PLAIN.get(text)
+    if ok is None:
+        ok = not any(ch in ',"' or ch < " " or ch == "\x7f" for ch in text)
+        if len(_PLAIN) < 4096:
+            _PLAIN[text] = ok
+    return ok
+
+
+def frame_text(fr: TraceFrame) -> str | None:
+    """The CSV text ``csv.writer`` writes for :func:`frame_rows` (``\\n`` line ends), joined
+    here in one piece; None when an id would need quoting (the caller then uses ``csv``)."""
+    rows = _rows(fr)
+    for r in rows:
+        if not (_plain(r[3]) and _plain(r[15])):  # player_id, passcut_target: the free text
+            return None
+    return "".join([",".join(r) + "\n" for r in rows])
 
 
 class TraceWriter:
@@ -151,7 +213,11 @@ class TraceWriter:
             raise OutputError(describe_os_error(self.path, e)) from e
 
     def write(self, fr: TraceFrame) -> None:
-        self._guard(lambda: self._csv.writerows(frame_rows(fr)))
+        text = frame_text(fr)
+        if text is None:  # an id needs quoting: the csv module's own writer
+            self._guard(lambda: self._csv.writerows(frame_rows(fr)))
+        else:
+            self._guard(lambda: self._fh.write(text))
         self.n_frames += 1
 
     def close(self) -> None:

@@ -42,15 +42,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import pymunk
 
 from rink_sim.errors import ConfigError, SimulationError
+from rink_sim.sim.bodies import SpaceState, handle, writers
 from rink_sim.sim.bodies import get_pos as _get_pos
 from rink_sim.sim.bodies import get_vel as _get_vel
-from rink_sim.sim.bodies import set_force as _set_force
-from rink_sim.sim.bodies import set_vel as _set_vel
 from rink_sim.sim.physics import WorldParams
 from rink_sim.sim.rink import Rink
 
@@ -102,7 +102,14 @@ class World:
         self.n_step_caps = 0
         """How often a defender's move in one physics step had to be shortened to ``max_step``."""
         self._safe_margin = p.radius - p.squeeze_tolerance
-        self._safe_box = rink.clamp_box(self._safe_margin, slack=1e-9)
+        lo, hi_x, hi_y, rho = rink.clamp_box(self._safe_margin, slack=1e-9)
+        self._safe_test = (lo, hi_x, hi_y, lo - rho, hi_x + rho, hi_y + rho)
+        """The squeeze net's quick test (:meth:`_enforce_limits`): inside the core box
+        ``[lo, hi_x] × [lo, hi_y]`` stretched along x or along y by the corner disc."""
+        self._def_handles = [handle(b) for b in self.defender_bodies]
+        self._state = SpaceState(space)
+        self._def_off: list[int] = []
+        self._refresh()
 
     # ------------------------------------------------------------------ construction
     def _add_statics(self) -> None:
@@ -250,68 +257,120 @@ class World:
         f_max, mass, tau = p.force_bound, p.mass, p.tau
         # Python floats throughout: the same IEEE operations in the same order as the numpy
         # scalars they replace, without numpy's per-call overhead (this loop runs substeps times
-        # per frame); the present attackers are listed once per frame, not tested per substep
-        live = [(body, float(targets[j, 0]), float(targets[j, 1]))
-                for j, body in enumerate(self.attacker_bodies) if present[j]]
+        # per frame); every body's state is read in one call per step (SpaceState), the
+        # present attackers are listed once per frame, not tested per substep
+        live = self._live_attackers(targets, present)
+        set_vel, set_force = writers()
         cmds = u.tolist()
-        defenders = self.defender_bodies
-        pos = [_get_pos(b) for b in defenders]
-        vel = [_get_vel(b) for b in defenders]
+        handles = self._def_handles
+        st = self._state.read()
+        off = self._def_off
+        pos = [(st[o], st[o + 1]) for o in off]
+        vel = [(st[o + 2], st[o + 3]) for o in off]
+        step, hypot = self.space.step, math.hypot
+        peak = self.max_force_applied
         for k in range(n):
             left = (n - k) * dt
-            for body, tx, ty in live:
-                x, y = _get_pos(body)
-                _set_vel(body, (tx - x) / left, (ty - y) / left)
-            for i, body in enumerate(defenders):
+            for _, h, tx, ty, o in live:
+                set_vel(h, ((tx - st[o]) / left, (ty - st[o + 1]) / left))
+            for i, h in enumerate(handles):
                 vx, vy = vel[i]
                 ux, uy = cmds[i]
                 fx = mass * ((ux - vx) / tau + vx * drag)
                 fy = mass * ((uy - vy) / tau + vy * drag)
-                f = math.hypot(fx, fy)
+                f = hypot(fx, fy)
                 if f > f_max:
                     fx, fy, f = fx * f_max / f, fy * f_max / f, f_max
-                if f > self.max_force_applied:
-                    self.max_force_applied = f
-                _set_force(body, fx, fy)
-            self.space.step(dt)
-            pos, vel = self._enforce_limits(pos)
+                if f > peak:
+                    peak = f
+                set_force(h, (fx, fy))
+            self.max_force_applied = peak
+            step(dt)
+            st = self._state.read()
+            pos, vel = self._enforce_limits(pos, st)
             if observer is not None:
-                observer(self)
-                pos = [_get_pos(b) for b in defenders]  # it may move them
-                vel = [_get_vel(b) for b in defenders]
-        for body, tx, ty in live:
+                observer(self)  # it may move them
+                st, pos, vel = self._reread()
+                peak = self.max_force_applied
+        self._place_attackers(live)
+
+    def _live_attackers(self, targets: np.ndarray, present: np.ndarray
+                        ) -> list[tuple[pymunk.Body, Any, float, float, int]]:
+        """``(body, handle, target x, target y, offset in the state list)`` of every attacker
+        present this frame; also learns the bodies' order in :class:`SpaceState` (attackers
+        came or went in :meth:`_begin_frame`)."""
+        self._refresh()
+        tl = targets.tolist()
+        js = [j for j, now in enumerate(present.tolist()) if now]
+        bodies = [self.attacker_bodies[j] for j in js]
+        return [(b, handle(b), tl[j][0], tl[j][1], o)
+                for b, j, o in zip(bodies, js, self._state.offsets(bodies), strict=True)]
+
+    def _place_attackers(self, live: list[tuple[pymunk.Body, Any, float, float, int]]) -> None:
+        """Put every present attacker exactly on its recorded point at the frame's end."""
+        for body, _, tx, ty, _ in live:
             body.position = (tx, ty)
             self.space.reindex_shapes_for_body(body)
 
+    def _refresh(self) -> None:
+        """Learn where the defenders sit in :class:`SpaceState`'s list (after bodies came or
+        went)."""
+        self._state.refresh()
+        self._def_off = self._state.offsets(self.defender_bodies)
+
+    def _reread(self) -> tuple[list[float], list[tuple[float, float]],
+                               list[tuple[float, float]]]:
+        """Every body's state after an observer ran (it may have moved, added or removed
+        bodies): the state list and the defenders' positions and velocities."""
+        self._refresh()
+        st = self._state.read()
+        off = self._def_off
+        return st, [(st[o], st[o + 1]) for o in off], [(st[o + 2], st[o + 3]) for o in off]
+
     def _enforce_limits(
-        self, before: list[tuple[float, float]]
+        self, before: list[tuple[float, float]], state: list[float] | None = None
     ) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
         """Speed cap (explicit, after contact impulses), per-step move cap, squeeze safety net.
 
-        Returns the defenders' positions and velocities after the limits."""
+        ``before``: the defenders' positions before the step; ``state``: :class:`SpaceState`'s
+        list read after it (read here when omitted). Returns the defenders' positions and
+        velocities after the limits."""
+        if state is None:
+            self._refresh()
+            state = self._state.read()
         vmax, max_step = self.speed_cap, self.params.max_step
+        lo, hi_x, hi_y, lo_r, hx_r, hy_r = self._safe_test
+        isfinite, hypot = math.isfinite, math.hypot
+        set_vel = writers()[0]
+        handles = self._def_handles
         pos: list[tuple[float, float]] = []
         vel: list[tuple[float, float]] = []
         inside = True
-        for i, body in enumerate(self.defender_bodies):
-            vx, vy = _get_vel(body)
-            if not (math.isfinite(vx) and math.isfinite(vy)):
+        for i, o in enumerate(self._def_off):
+            vx, vy = state[o + 2], state[o + 3]
+            if not (isfinite(vx) and isfinite(vy)):
                 raise SimulationError(f"defender {i}: non-finite velocity ({vx}, {vy})")
-            speed = math.hypot(vx, vy)
+            speed = hypot(vx, vy)
             if speed > vmax:
                 vx, vy = vx * vmax / speed, vy * vmax / speed
-                _set_vel(body, vx, vy)
-            x, y = _get_pos(body)
+                set_vel(handles[i], (vx, vy))
+            x, y = state[o], state[o + 1]
             x0, y0 = before[i]
-            step = math.hypot(x - x0, y - y0)
+            step = hypot(x - x0, y - y0)
             if step > max_step:
                 x, y = x0 + (x - x0) * max_step / step, y0 + (y - y0) * max_step / step
+                body = self.defender_bodies[i]
                 body.position = (x, y)
                 self.space.reindex_shapes_for_body(body)
                 self.n_step_caps += 1
             pos.append((x, y))
             vel.append((vx, vy))
-            inside = inside and self._surely_safe(x, y)
+            # surely in the safe region (Rink.clamp_inside with the squeeze margin) by more than
+            # 1e-9 m: the core box stretched along x or along y by the corner disc's radius;
+            # False is no verdict: clamp_inside decides below
+            if inside and not ((lo <= x <= hi_x and lo_r <= y <= hy_r)
+                               or (lo <= y <= hi_y and lo_r <= x <= hx_r)):
+                inside = False
         if inside:  # every centre is where Rink.clamp_inside would leave it unchanged
             return pos, vel
         arr = np.array(pos, dtype=float)
@@ -330,15 +389,6 @@ class World:
             pos[i] = (float(safe[i, 0]), float(safe[i, 1]))
             vel[i] = (float(v[0]), float(v[1]))
         return pos, vel
-
-    def _surely_safe(self, x: float, y: float) -> bool:
-        """True when ``(x, y)`` lies in the safe region (:meth:`Rink.clamp_inside` with the
-        squeeze margin) by more than 1e-9 m: the core box stretched along x or along y by the
-        corner disc's radius. False is no verdict: the caller then asks ``clamp_inside``."""
-        lo, hi_x, hi_y, rho = self._safe_box
-        return (lo <= x <= hi_x and lo - rho <= y <= hi_y + rho) or (
-            lo <= y <= hi_y and lo - rho <= x <= hi_x + rho
-        )
 
     # ------------------------------------------------------------------ helpers
     def _set_present(self, j: int, present: bool) -> None:
@@ -360,6 +410,8 @@ class World:
             return arr.reshape(shape)
         if arr.shape != shape:
             raise ConfigError(f"{what}: expected shape {shape}, got {arr.shape}")
+        if (not np.isinf(arr).any()) if nan_ok else bool(np.isfinite(arr).all()):
+            return arr
         bad = np.isinf(arr) if nan_ok else ~np.isfinite(arr)
         if np.any(bad):
             row = int(np.flatnonzero(np.any(bad, axis=1))[0])
