@@ -296,7 +296,7 @@ class Rink:
             ConfigError: ``margin`` is negative or too large for this rink's corners.
         """
         pts = np.array(points, dtype=float).reshape(-1, 2)
-        if len(pts) <= 32 and self._surely_unchanged(pts.tolist(), margin):
+        if len(pts) <= 256 and self._surely_unchanged(pts.tolist(), margin):
             return pts  # a fresh array already, equal to what the projection would return
         lo, hi_x, hi_y, rho = self._clamp_region(margin)
         q = np.column_stack([np.clip(pts[:, 0], lo, hi_x), np.clip(pts[:, 1], lo, hi_y)])

@@ -90,10 +90,15 @@ def _fs(values: Iterable[float]) -> list[str]:
     pieces are exactly the elements' reprs (no float's repr holds ``", "``), then ``nan``,
     ``inf`` and ``-0.0`` are mapped as :func:`_f` maps them."""
     vals = values if type(values) is list else list(values)
-    if not vals:
-        return []
     if not all(type(v) is float for v in vals):  # an int or numpy scalar repr()s differently
         return [_f(v) for v in vals]
+    return _fs_floats(vals)
+
+
+def _fs_floats(vals: list[float]) -> list[str]:
+    """:func:`_fs` of a list of Python floats (the caller vouches for the type)."""
+    if not vals:
+        return []
     text = repr(vals)[1:-1]
     # "nan" and "inf" are the only reprs with an "n"; "-0.0" is a whole piece only when a ", "
     # follows it or the text ends with it ("-0.01" is not)
@@ -135,7 +140,7 @@ def _rows(fr: TraceFrame) -> list[list[str]]:
     if puck:
         floats += (float(fr.puck[0]), float(fr.puck[1]), float(fr.puck_vel[0]),
                    float(fr.puck_vel[1]))  # type: ignore[index]
-    v = _fs(floats)
+    v = _fs_floats(floats)  # Python floats only: tolist() and float() above
     t = v[0]
     rows: list[list[str]] = []
     ids, holder = fr.attacker_ids, fr.puck_holder

@@ -109,6 +109,7 @@ class World:
         self._def_handles = [handle(b) for b in self.defender_bodies]
         self._state = SpaceState(space)
         self._def_off: list[int] = []
+        self._order_stale = True
         self._refresh()
 
     # ------------------------------------------------------------------ construction
@@ -199,12 +200,10 @@ class World:
     def attacker_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Attackers' positions and velocities, each (m, 2); NaN rows for absent attackers."""
         m = len(self.attacker_bodies)
-        pos = np.full((m, 2), np.nan)
-        vel = np.full((m, 2), np.nan)
-        for j, body in enumerate(self.attacker_bodies):
-            if self._present[j]:
-                pos[j] = _get_pos(body)
-                vel[j] = _get_vel(body)
+        nan = (math.nan, math.nan)
+        pairs = list(zip(self.attacker_bodies, self._present, strict=True))
+        pos = np.array([_get_pos(b) if now else nan for b, now in pairs], dtype=float)
+        vel = np.array([_get_vel(b) if now else nan for b, now in pairs], dtype=float)
         return pos.reshape(m, 2), vel.reshape(m, 2)
 
     # ------------------------------------------------------------------ stepping
@@ -299,7 +298,7 @@ class World:
         """``(body, handle, target x, target y, offset in the state list)`` of every attacker
         present this frame; also learns the bodies' order in :class:`SpaceState` (attackers
         came or went in :meth:`_begin_frame`)."""
-        self._refresh()
+        self._refresh(always=False)
         tl = targets.tolist()
         js = [j for j, now in enumerate(present.tolist()) if now]
         bodies = [self.attacker_bodies[j] for j in js]
@@ -312,11 +311,13 @@ class World:
             body.position = (tx, ty)
             self.space.reindex_shapes_for_body(body)
 
-    def _refresh(self) -> None:
-        """Learn where the defenders sit in :class:`SpaceState`'s list (after bodies came or
-        went)."""
-        self._state.refresh()
-        self._def_off = self._state.offsets(self.defender_bodies)
+    def _refresh(self, always: bool = True) -> None:
+        """Learn where the defenders sit in :class:`SpaceState`'s list after bodies came or
+        went (``always=False``: only when :meth:`_set_present` added or removed one since)."""
+        if always or self._order_stale:
+            self._state.refresh()
+            self._def_off = self._state.offsets(self.defender_bodies)
+            self._order_stale = False
 
     def _reread(self) -> tuple[list[float], list[tuple[float, float]],
                                list[tuple[float, float]]]:
@@ -400,6 +401,7 @@ class World:
         else:
             self.space.remove(body, shape)
         self._present[j] = present
+        self._order_stale = True  # the space's body order changed (SpaceState)
 
     @staticmethod
     def _array(
