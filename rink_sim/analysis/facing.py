@@ -23,23 +23,25 @@ def facing_flags(fr: TraceFrame) -> np.ndarray:
     pos = np.asarray(fr.def_pos, float).reshape(-1, 2)
     heading = (np.asarray(fr.def_heading, float) if fr.def_heading is not None
                else velocity_heading(fr.def_vel))
-    att = np.asarray(fr.att_pos, float).reshape(-1, 2)
-    seen = np.all(np.isfinite(att), axis=1)
-    out = np.full(len(pos), np.nan)
-    if fr.puck is not None and np.all(np.isfinite(fr.puck)):
+    if fr.puck is not None and np.isfinite(fr.puck).all():
         targets = np.broadcast_to(np.asarray(fr.puck, float), pos.shape)
-    elif fr.puck_holder is not None and fr.puck_holder in fr.attacker_ids \
-            and seen[fr.attacker_ids.index(fr.puck_holder)]:
-        targets = np.broadcast_to(att[fr.attacker_ids.index(fr.puck_holder)], pos.shape)
-    elif np.any(seen):
-        a = att[seen]
-        d = np.hypot(*(pos[:, None, :] - a[None, :, :]).transpose(2, 0, 1))
-        targets = a[np.argmin(d, axis=1)]
-    else:
-        return out
+    else:  # the attackers are looked at only without a puck
+        att = np.asarray(fr.att_pos, float).reshape(-1, 2)
+        seen = np.isfinite(att).all(axis=1)
+        holder = fr.puck_holder
+        if holder is not None and holder in fr.attacker_ids \
+                and seen[fr.attacker_ids.index(holder)]:
+            targets = np.broadcast_to(att[fr.attacker_ids.index(holder)], pos.shape)
+        elif seen.any():
+            a = att[seen]
+            d = np.hypot(*(pos[:, None, :] - a[None, :, :]).transpose(2, 0, 1))
+            targets = a[np.argmin(d, axis=1)]
+        else:
+            return np.full(len(pos), np.nan)
     to = targets - pos
     ok = np.isfinite(heading) & (np.hypot(to[:, 0], to[:, 1]) > 1e-9)
     cos = np.cos(heading) * to[:, 0] + np.sin(heading) * to[:, 1]
+    out = np.full(len(pos), np.nan)
     out[ok] = (cos[ok] >= 0.0).astype(float)
     return out
 
@@ -53,10 +55,9 @@ class FacingCounter:
     body: bool = False
 
     def add(self, fr: TraceFrame) -> None:
-        f = facing_flags(fr)
-        ok = np.isfinite(f)
-        self.counted += int(np.count_nonzero(ok))
-        self.facing += int(np.count_nonzero(f[ok] == 1.0))
+        f = facing_flags(fr).tolist()  # 1.0, 0.0 or NaN each
+        self.counted += sum(1 for x in f if x == x)
+        self.facing += f.count(1.0)
         self.body = self.body or fr.def_heading is not None
 
     @property

@@ -18,8 +18,11 @@ def velocity_heading(vel: np.ndarray, min_speed: float = MIN_SPEED) -> np.ndarra
     """(n,) heading [rad] of each velocity row (n, 2); NaN where slower than ``min_speed`` or
     not finite."""
     v = np.asarray(vel, float).reshape(-1, 2)
-    with np.errstate(invalid="ignore"):
+    if np.isfinite(v).all():  # nothing to be invalid (the context manager costs more)
         fast = np.hypot(v[:, 0], v[:, 1]) >= min_speed
+    else:
+        with np.errstate(invalid="ignore"):
+            fast = np.hypot(v[:, 0], v[:, 1]) >= min_speed
     return np.where(fast, np.arctan2(v[:, 1], v[:, 0]), np.nan)
 
 

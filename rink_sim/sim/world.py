@@ -49,8 +49,6 @@ import pymunk
 
 from rink_sim.errors import ConfigError, SimulationError
 from rink_sim.sim.bodies import SpaceState, handle, writers
-from rink_sim.sim.bodies import get_pos as _get_pos
-from rink_sim.sim.bodies import get_vel as _get_vel
 from rink_sim.sim.physics import WorldParams
 from rink_sim.sim.rink import Rink
 
@@ -109,6 +107,9 @@ class World:
         self._def_handles = [handle(b) for b in self.defender_bodies]
         self._state = SpaceState(space)
         self._def_off: list[int] = []
+        """Where each defender's ``x, y, vx, vy`` start in :class:`SpaceState`'s list."""
+        self._att_off: list[int] = []
+        """The same for each attacker present; -1 for one absent."""
         self._order_stale = True
         self._refresh()
 
@@ -193,17 +194,22 @@ class World:
     # ------------------------------------------------------------------ state
     def defender_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Defenders' positions and velocities, each (n, 2)."""
-        pos = np.array([_get_pos(b) for b in self.defender_bodies], dtype=float)
-        vel = np.array([_get_vel(b) for b in self.defender_bodies], dtype=float)
+        self._refresh(always=False)
+        st = self._state.read()
+        off = self._def_off
+        pos = np.array([(st[o], st[o + 1]) for o in off], dtype=float).reshape(-1, 2)
+        vel = np.array([(st[o + 2], st[o + 3]) for o in off], dtype=float).reshape(-1, 2)
         return pos, vel
 
     def attacker_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Attackers' positions and velocities, each (m, 2); NaN rows for absent attackers."""
         m = len(self.attacker_bodies)
+        self._refresh(always=False)
+        st = self._state.read()
         nan = (math.nan, math.nan)
-        pairs = list(zip(self.attacker_bodies, self._present, strict=True))
-        pos = np.array([_get_pos(b) if now else nan for b, now in pairs], dtype=float)
-        vel = np.array([_get_vel(b) if now else nan for b, now in pairs], dtype=float)
+        off = self._att_off
+        pos = np.array([nan if o < 0 else (st[o], st[o + 1]) for o in off], dtype=float)
+        vel = np.array([nan if o < 0 else (st[o + 2], st[o + 3]) for o in off], dtype=float)
         return pos.reshape(m, 2), vel.reshape(m, 2)
 
     # ------------------------------------------------------------------ stepping
@@ -300,10 +306,9 @@ class World:
         came or went in :meth:`_begin_frame`)."""
         self._refresh(always=False)
         tl = targets.tolist()
-        js = [j for j, now in enumerate(present.tolist()) if now]
-        bodies = [self.attacker_bodies[j] for j in js]
-        return [(b, handle(b), tl[j][0], tl[j][1], o)
-                for b, j, o in zip(bodies, js, self._state.offsets(bodies), strict=True)]
+        off, bodies = self._att_off, self.attacker_bodies
+        return [(bodies[j], handle(bodies[j]), tl[j][0], tl[j][1], off[j])
+                for j, now in enumerate(present.tolist()) if now]
 
     def _place_attackers(self, live: list[tuple[pymunk.Body, Any, float, float, int]]) -> None:
         """Put every present attacker exactly on its recorded point at the frame's end."""
@@ -315,8 +320,12 @@ class World:
         """Learn where the defenders sit in :class:`SpaceState`'s list after bodies came or
         went (``always=False``: only when :meth:`_set_present` added or removed one since)."""
         if always or self._order_stale:
-            self._state.refresh()
-            self._def_off = self._state.offsets(self.defender_bodies)
+            state = self._state
+            state.refresh()
+            self._def_off = state.offsets(self.defender_bodies)
+            att = [b for b, now in zip(self.attacker_bodies, self._present, strict=True) if now]
+            where = iter(state.offsets(att))
+            self._att_off = [next(where) if now else -1 for now in self._present]
             self._order_stale = False
 
     def _reread(self) -> tuple[list[float], list[tuple[float, float]],
