@@ -135,7 +135,7 @@ class Simulation:
     @staticmethod
     def present_attackers(att_pos: np.ndarray) -> np.ndarray:
         """Indices of the attackers present (finite rows of ``att_pos``), ascending."""
-        return np.flatnonzero(np.all(np.isfinite(att_pos), axis=1))
+        return np.flatnonzero(np.isfinite(att_pos).all(axis=1))
 
     def state_at(
         self, k: int, def_pos: np.ndarray, att_pos: np.ndarray, present: np.ndarray | None = None
@@ -149,11 +149,12 @@ class Simulation:
         holder_idx = None
         if holder is not None:
             j = self.scene.attacker_ids.index(holder)
-            if j in present:
-                holder_idx = int(np.searchsorted(present, j))
+            seen = present.tolist()  # ascending: the holder's index among them
+            if j in seen:
+                holder_idx = seen.index(j)
         puck = puck_vel = None
         if self.puck_vel is not None and self.scene.puck is not None:
-            if np.all(np.isfinite(self.scene.puck[k])):
+            if np.isfinite(self.scene.puck[k]).all():
                 puck, puck_vel = self.scene.puck[k], self.puck_vel[k]
         return State(
             defenders=def_pos,
@@ -175,7 +176,7 @@ class Simulation:
             att_pos, _ = world.attacker_state()
             # attackers: the recorded track's smoothed velocity, the one the controller uses
             att_vel = np.where(np.isfinite(att_pos), self.attacker_vel[k], np.nan)
-            if not (np.all(np.isfinite(def_pos)) and np.all(np.isfinite(def_vel))):
+            if not (np.isfinite(def_pos).all() and np.isfinite(def_vel).all()):
                 raise SimulationError(f"frame {k}: non-finite defender state {def_pos.tolist()}")
             present = self.present_attackers(att_pos)
             state = self.state_at(k, def_pos, att_pos, present)

@@ -118,8 +118,10 @@ def frame_rows(fr: TraceFrame) -> Iterator[list[str]]:
     return iter(_rows(fr))
 
 
-def _rows(fr: TraceFrame) -> list[list[str]]:
-    frame = str(fr.frame)
+def _pieces(fr: TraceFrame) -> tuple[str, list[int], list[str], bool]:
+    """``(frame, present, v, puck)``: the frame number's text, the attackers present, every float
+    of the frame's rows written by :func:`_f` (``t``, then x y vx vy per attacker present, then
+    x y vx vy ux uy nx ny cx cy h per defender, then the puck's x y vx vy when ``puck``)."""
     att = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2).tolist()
     isfinite = math.isfinite
     present = [j for j, (x, y) in enumerate(att) if isfinite(x) and isfinite(y)]
@@ -138,9 +140,13 @@ def _rows(fr: TraceFrame) -> list[list[str]]:
     floats += cols
     puck = fr.puck_vel is not None and fr.puck is not None
     if puck:
-        floats += (float(fr.puck[0]), float(fr.puck[1]), float(fr.puck_vel[0]),
-                   float(fr.puck_vel[1]))  # type: ignore[index]
-    v = _fs_floats(floats)  # Python floats only: tolist() and float() above
+        floats += (float(fr.puck[0]), float(fr.puck[1]),  # type: ignore[index]
+                   float(fr.puck_vel[0]), float(fr.puck_vel[1]))  # type: ignore[index]
+    return str(fr.frame), present, _fs_floats(floats), puck  # Python floats only, as above
+
+
+def _rows(fr: TraceFrame) -> list[list[str]]:
+    frame, present, v, puck = _pieces(fr)
     t = v[0]
     rows: list[list[str]] = []
     ids, holder = fr.attacker_ids, fr.puck_holder
@@ -182,13 +188,32 @@ def _plain(text: str) -> bool:
 
 
 def frame_text(fr: TraceFrame) -> str | None:
-    """The CSV text ``csv.writer`` writes for :func:`frame_rows` (``\\n`` line ends), joined
+    """The CSV text ``csv.writer`` writes for :func:`frame_rows` (``\\n`` line ends), built
     here in one piece; None when an id would need quoting (the caller then uses ``csv``)."""
-    rows = _rows(fr)
-    for r in rows:
-        if not (_plain(r[3]) and _plain(r[15])):  # player_id, passcut_target: the free text
+    frame, present, v, puck = _pieces(fr)
+    head = frame + "," + v[0] + ","
+    ids, holder = fr.attacker_ids, fr.puck_holder
+    lines: list[str] = []
+    k = 1
+    for j in present:
+        pid = ids[j]
+        if not _plain(pid):
             return None
-    return "".join([",".join(r) + "\n" for r in rows])
+        lines.append(f"{head}attack,{pid},{v[k]},{v[k + 1]},{v[k + 2]},{v[k + 3]},"
+                     f"{'1' if pid == holder else '0'},,,,,,,,\n")
+        k += 4
+    for i, pid in enumerate(fr.defender_ids):
+        target = fr.passcut_target[i]
+        if not (_plain(pid) and (target is None or _plain(target))):
+            return None
+        end = "," if target is None else f"{target},{v[k + 10]}"
+        lines.append(f"{head}defense,{pid},{v[k]},{v[k + 1]},{v[k + 2]},{v[k + 3]},0,"
+                     f"{v[k + 4]},{v[k + 5]},{v[k + 6]},{v[k + 7]},{v[k + 8]},{v[k + 9]},"
+                     f"{end}\n")
+        k += 11
+    if puck:
+        lines.append(f"{head}puck,puck,{v[k]},{v[k + 1]},{v[k + 2]},{v[k + 3]},0,,,,,,,,\n")
+    return "".join(lines)
 
 
 class TraceWriter:

@@ -110,6 +110,8 @@ class World:
         """Where each defender's ``x, y, vx, vy`` start in :class:`SpaceState`'s list."""
         self._att_off: list[int] = []
         """The same for each attacker present; -1 for one absent."""
+        self._att_js: list[int] = []  # the attackers present
+        self._att_rows: list[int] = []  # their records (offset / 4)
         self._order_stale = True
         self._refresh()
 
@@ -205,12 +207,13 @@ class World:
         """Attackers' positions and velocities, each (m, 2); NaN rows for absent attackers."""
         m = len(self.attacker_bodies)
         self._refresh(always=False)
-        st = self._state.read()
-        nan = (math.nan, math.nan)
-        off = self._att_off
-        pos = np.array([nan if o < 0 else (st[o], st[o + 1]) for o in off], dtype=float)
-        vel = np.array([nan if o < 0 else (st[o + 2], st[o + 3]) for o in off], dtype=float)
-        return pos.reshape(m, 2), vel.reshape(m, 2)
+        pos = np.full((m, 2), np.nan)
+        vel = np.full((m, 2), np.nan)
+        if self._att_rows:
+            rows = np.array(self._state.read(), dtype=float).reshape(-1, 4)[self._att_rows]
+            pos[self._att_js] = rows[:, :2]
+            vel[self._att_js] = rows[:, 2:]
+        return pos, vel
 
     # ------------------------------------------------------------------ stepping
     def _begin_frame(self, u_cmd: np.ndarray, attacker_targets: np.ndarray, frame_dt: float
@@ -326,6 +329,8 @@ class World:
             att = [b for b, now in zip(self.attacker_bodies, self._present, strict=True) if now]
             where = iter(state.offsets(att))
             self._att_off = [next(where) if now else -1 for now in self._present]
+            self._att_js = [j for j, o in enumerate(self._att_off) if o >= 0]
+            self._att_rows = [self._att_off[j] // 4 for j in self._att_js]
             self._order_stale = False
 
     def _reread(self) -> tuple[list[float], list[tuple[float, float]],
