@@ -24,6 +24,7 @@ try:  # the C functions pymunk's Body properties wrap: the same doubles, without
 except ImportError:  # another pymunk layout: the public properties (same numbers, slower)
     _cp = None
 
+_batch: Any
 try:  # one call for many bodies (pymunk >= 7.1; "experimental" upstream, hence the fallback)
     from pymunk import batch as _batch
 except ImportError:
@@ -168,7 +169,8 @@ class SpaceState:
             buf = self._buf
             buf.clear()
             _batch.get_space_bodies(self.space, self._state_fields, buf)
-            return memoryview(buf.float_buf()).cast("d").tolist()
+            floats: list[Any] = memoryview(buf.float_buf()).cast("d").tolist()  # floats: "d"
+            return floats
         out: list[float] = []
         for b in self._bodies:
             p, v = b.position, b.velocity
