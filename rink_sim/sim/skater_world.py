@@ -94,8 +94,7 @@ class SkaterWorld(World):
             left = (n - k) * dt
             for _, h, tx, ty, o in live:
                 set_vel(h, ((tx - st[o]) / left, (ty - st[o + 1]) / left))
-            for i, h in enumerate(handles):
-                vx, vy = vel[i]
+            for i, (h, (vx, vy)) in enumerate(zip(handles, vel, strict=True)):
                 fx, fy = control.step(i, vx, vy, ul[i][0], ul[i][1], dt)
                 self.max_force_applied = max(self.max_force_applied, hypot(fx, fy))
                 set_force(h, (fx, fy))

@@ -227,7 +227,7 @@ class World:
         targets = self._array(
             attacker_targets, (len(self.attacker_bodies), 2), "attacker targets", nan_ok=True
         )
-        present = np.all(np.isfinite(targets), axis=1)
+        present = np.isfinite(targets).all(axis=1)
         targets = self.rink.clamp_inside(targets, p.radius)
         was = self._present
         for j, now in enumerate(present.tolist()):
@@ -281,9 +281,7 @@ class World:
             left = (n - k) * dt
             for _, h, tx, ty, o in live:
                 set_vel(h, ((tx - st[o]) / left, (ty - st[o + 1]) / left))
-            for i, h in enumerate(handles):
-                vx, vy = vel[i]
-                ux, uy = cmds[i]
+            for h, (vx, vy), (ux, uy) in zip(handles, vel, cmds, strict=True):
                 fx = mass * ((ux - vx) / tau + vx * drag)
                 fy = mass * ((uy - vy) / tau + vy * drag)
                 f = hypot(fx, fy)
@@ -361,16 +359,15 @@ class World:
         pos: list[tuple[float, float]] = []
         vel: list[tuple[float, float]] = []
         inside = True
-        for i, o in enumerate(self._def_off):
+        for i, (o, h, (x0, y0)) in enumerate(zip(self._def_off, handles, before, strict=True)):
             vx, vy = state[o + 2], state[o + 3]
             if not (isfinite(vx) and isfinite(vy)):
                 raise SimulationError(f"defender {i}: non-finite velocity ({vx}, {vy})")
             speed = hypot(vx, vy)
             if speed > vmax:
                 vx, vy = vx * vmax / speed, vy * vmax / speed
-                set_vel(handles[i], (vx, vy))
+                set_vel(h, (vx, vy))
             x, y = state[o], state[o + 1]
-            x0, y0 = before[i]
             step = hypot(x - x0, y - y0)
             if step > max_step:
                 x, y = x0 + (x - x0) * max_step / step, y0 + (y - y0) * max_step / step
