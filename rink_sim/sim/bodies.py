@@ -9,7 +9,8 @@ back to the properties when pymunk's layout differs.
 * :func:`handle`, :func:`set_vel_h`, :func:`set_force_h`: the same writes on a handle taken once
   (Chipmunk's body pointer), without a Python call in between per write.
 * :class:`SpaceState`: every body's position and velocity in one Chipmunk call
-  (``pymunk.batch``), as one flat list of Python floats.
+  (``pymunk.batch``), as one flat list of Python floats; :class:`PlayerIndex`: where the
+  defenders and the attackers present sit in it.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
 import pymunk
 
 try:  # the C functions pymunk's Body properties wrap: the same doubles, without a Vec2d each
@@ -84,6 +86,17 @@ def writers() -> tuple[Callable[[Any, tuple[float, float]], None],
     if _cp is None:
         return _set_vel_prop, _set_force_prop
     return _cp.cpBodySetVelocity, _cp.cpBodySetForce
+
+
+Live = tuple[pymunk.Body, Any, float, float, int]
+"""An attacker present in a frame: body, handle, target x and y, offset in SpaceState's list."""
+
+
+def place(live: Sequence[Live], space: pymunk.Space) -> None:
+    """Put every attacker of ``live`` exactly on its target (at a frame's end)."""
+    for body, _, tx, ty, _ in live:
+        body.position = (tx, ty)
+        space.reindex_shapes_for_body(body)
 
 
 # ---------------------------------------------------------------- every body at once
@@ -176,3 +189,58 @@ class SpaceState:
             p, v = b.position, b.velocity
             out += (p.x, p.y, v.x, v.y)
         return out
+
+
+class PlayerIndex:
+    """Where each player's ``x, y, vx, vy`` start in :class:`SpaceState`'s list: the defenders
+    (always in the space) and the attackers, only those present in it (:meth:`learn`)."""
+
+    def __init__(self, state: SpaceState, defenders: Sequence[pymunk.Body],
+                 attackers: Sequence[pymunk.Body]) -> None:
+        self.state = state
+        self.defenders, self.attackers = tuple(defenders), tuple(attackers)
+        self.defender: list[int] = []
+        """Each defender's offset."""
+        self.attacker: list[int] = []
+        """Each attacker's offset; -1 for one not in the space."""
+        self._js: list[int] = []  # the attackers present
+        self._rows: list[int] = []  # their records (offset / 4)
+
+    def learn(self, present: Sequence[bool]) -> None:
+        """Relearn the order (after bodies came or went); ``present``: which attackers are in
+        the space now."""
+        state = self.state
+        state.refresh()
+        self.defender = state.offsets(self.defenders)
+        inside = [b for b, now in zip(self.attackers, present, strict=True) if now]
+        where = iter(state.offsets(inside))
+        self.attacker = [next(where) if now else -1 for now in present]
+        self._js = [j for j, o in enumerate(self.attacker) if o >= 0]
+        self._rows = [self.attacker[j] // 4 for j in self._js]
+
+    def live(self, targets: np.ndarray, present: np.ndarray) -> list[Live]:
+        """:data:`Live` of every attacker ``present`` (m,) bool, with its ``targets`` (m, 2)
+        row; the order known is :meth:`learn`'s."""
+        tl = targets.tolist()
+        off, bodies = self.attacker, self.attackers
+        return [(bodies[j], handle(bodies[j]), tl[j][0], tl[j][1], off[j])
+                for j, now in enumerate(present.tolist()) if now]
+
+    def defender_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The defenders' positions and velocities now, each (n, 2)."""
+        st, off = self.state.read(), self.defender
+        pos = np.array([(st[o], st[o + 1]) for o in off], dtype=float).reshape(-1, 2)
+        vel = np.array([(st[o + 2], st[o + 3]) for o in off], dtype=float).reshape(-1, 2)
+        return pos, vel
+
+    def attacker_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The attackers' positions and velocities now, each (m, 2); NaN rows for those not in
+        the space."""
+        m = len(self.attackers)
+        pos = np.full((m, 2), np.nan)
+        vel = np.full((m, 2), np.nan)
+        if self._rows:
+            rows = np.array(self.state.read(), dtype=float).reshape(-1, 4)[self._rows]
+            pos[self._js] = rows[:, :2]
+            vel[self._js] = rows[:, 2:]
+        return pos, vel

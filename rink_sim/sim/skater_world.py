@@ -22,7 +22,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pymunk
 
-from rink_sim.sim.bodies import writers
+from rink_sim.sim.bodies import place, writers
 from rink_sim.sim.rink import Rink
 from rink_sim.sim.skater import MODE_NAMES, SkaterControl, wrap
 from rink_sim.sim.world import World, WorldParams
@@ -104,7 +104,7 @@ class SkaterWorld(World):
             if observer is not None:
                 observer(self)
                 st, pos, vel = self._reread()
-        self._place_attackers(live)
+        place(live, self.space)
 
 
 def make_world(rink: Rink, n_defenders: int, attacker_ids: Sequence[str],

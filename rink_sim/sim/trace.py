@@ -38,9 +38,8 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
-import math
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -51,6 +50,10 @@ from rink_sim.atomic import atomic_open, atomic_path, describe_os_error
 from rink_sim.errors import DataError, OutputError
 from rink_sim.guards import MB, check_input_file, is_file
 from rink_sim.sim.frames import TraceFrame
+from rink_sim.sim.trace_rows import _f as _f  # re-exported: the trace's float format
+from rink_sim.sim.trace_rows import _fs as _fs
+from rink_sim.sim.trace_rows import frame_rows as frame_rows
+from rink_sim.sim.trace_rows import frame_text as frame_text
 
 MAX_TRACE_BYTES = 2048 * MB
 """Largest trace read (a 1,000,000-frame run of 15 players is about 1.6 GB)."""
@@ -68,152 +71,6 @@ def meta_path_for(trace_path: str | os.PathLike[str]) -> Path:
     p = Path(trace_path)
     stem = p.name[: -len(".csv")] if p.name.endswith(".csv") else p.name
     return p.with_name(stem + ".meta.json")
-
-
-def _f(v: float) -> str:
-    v = float(v)
-    if not math.isfinite(v):
-        return ""
-    if v == 0.0:
-        return "0.0"  # never "-0.0": the same state always prints the same bytes
-    return repr(v)
-
-
-_SPECIAL = {"nan": "", "inf": "", "-inf": "", "-0.0": "0.0"}
-"""What :func:`_f` writes instead of ``repr``: nothing for non-finite values, never ``-0.0``."""
-
-
-def _fs(values: Iterable[float]) -> list[str]:
-    """:func:`_f` of each of ``values`` (Python floats, e.g. from ``ndarray.tolist()``).
-
-    One ``repr`` of the whole list: CPython writes each element with ``repr(float)``, so the
-    pieces are exactly the elements' reprs (no float's repr holds ``", "``), then ``nan``,
-    ``inf`` and ``-0.0`` are mapped as :func:`_f` maps them."""
-    vals = values if type(values) is list else list(values)
-    if not all(type(v) is float for v in vals):  # an int or numpy scalar repr()s differently
-        return [_f(v) for v in vals]
-    return _fs_floats(vals)
-
-
-def _fs_floats(vals: list[float]) -> list[str]:
-    """:func:`_fs` of a list of Python floats (the caller vouches for the type)."""
-    if not vals:
-        return []
-    text = repr(vals)[1:-1]
-    # "nan" and "inf" are the only reprs with an "n"; "-0.0" is a whole piece only when a ", "
-    # follows it or the text ends with it ("-0.01" is not)
-    if "n" in text or "-0.0, " in text or text.endswith("-0.0"):
-        special = _SPECIAL
-        return [special.get(tok, tok) for tok in text.split(", ")]
-    return text.split(", ")
-
-
-def frame_rows(fr: TraceFrame) -> Iterator[list[str]]:
-    """The CSV rows of one frame: the attackers present, the defenders, then the puck when the
-    controller was given it.
-
-    Every float is written by :func:`_f` (through :func:`_fs`, all of a frame's floats at
-    once); the arrays are turned into Python floats once per frame (``tolist``), which is what
-    ``float(v)`` of each element gives."""
-    return iter(_rows(fr))
-
-
-def _pieces(fr: TraceFrame) -> tuple[str, list[int], list[str], bool]:
-    """``(frame, present, v, puck)``: the frame number's text, the attackers present, every float
-    of the frame's rows written by :func:`_f` (``t``, then x y vx vy per attacker present, then
-    x y vx vy ux uy nx ny cx cy h per defender, then the puck's x y vx vy when ``puck``)."""
-    att = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2).tolist()
-    isfinite = math.isfinite
-    present = [j for j, (x, y) in enumerate(att) if isfinite(x) and isfinite(y)]
-    c = fr.command
-    n = len(fr.defender_ids)
-    cols = np.concatenate([
-        np.asarray(a, dtype=float).reshape(n, -1)
-        for a in (fr.def_pos, fr.def_vel, c.u, c.u_nom, c.cent, c.h)
-    ], axis=1).ravel().tolist()  # per defender: x y vx vy ux uy nx ny cx cy h
-    floats = [float(fr.t)]
-    if present:
-        vel = np.asarray(fr.att_vel, dtype=float).reshape(-1, 2).tolist()
-        for j in present:
-            floats += att[j]
-            floats += vel[j]
-    floats += cols
-    puck = fr.puck_vel is not None and fr.puck is not None
-    if puck:
-        floats += (float(fr.puck[0]), float(fr.puck[1]),  # type: ignore[index]
-                   float(fr.puck_vel[0]), float(fr.puck_vel[1]))  # type: ignore[index]
-    return str(fr.frame), present, _fs_floats(floats), puck  # Python floats only, as above
-
-
-def _rows(fr: TraceFrame) -> list[list[str]]:
-    frame, present, v, puck = _pieces(fr)
-    t = v[0]
-    rows: list[list[str]] = []
-    ids, holder = fr.attacker_ids, fr.puck_holder
-    k = 1
-    for j in present:
-        pid = ids[j]
-        rows.append([
-            frame, t, "attack", pid, v[k], v[k + 1], v[k + 2], v[k + 3],
-            "1" if pid == holder else "0", "", "", "", "", "", "", "", "",
-        ])  # fmt: skip
-        k += 4
-    for i, pid in enumerate(fr.defender_ids):
-        target = fr.passcut_target[i]
-        rows.append([
-            frame, t, "defense", pid, v[k], v[k + 1], v[k + 2], v[k + 3], "0", v[k + 4],
-            v[k + 5], v[k + 6], v[k + 7], v[k + 8], v[k + 9],
-            target if target is not None else "", v[k + 10] if target is not None else "",
-        ])  # fmt: skip
-        k += 11
-    if puck:
-        rows.append([frame, t, "puck", "puck", v[k], v[k + 1], v[k + 2], v[k + 3], "0",
-                     "", "", "", "", "", "", "", ""])
-    return rows
-
-
-_PLAIN: dict[str, bool] = {}
-"""Strings known to need no CSV quoting (or known to need it: False)."""
-
-
-def _plain(text: str) -> bool:
-    """True when ``csv.writer`` (QUOTE_MINIMAL, ``,``, ``"``, ``\\n``) writes ``text`` as is:
-    no delimiter, quote, line break or other control character in it."""
-    ok = _PLAIN.get(text)
-    if ok is None:
-        ok = not any(ch in ',"' or ch < " " or ch == "\x7f" for ch in text)
-        if len(_PLAIN) < 4096:
-            _PLAIN[text] = ok
-    return ok
-
-
-def frame_text(fr: TraceFrame) -> str | None:
-    """The CSV text ``csv.writer`` writes for :func:`frame_rows` (``\\n`` line ends), built
-    here in one piece; None when an id would need quoting (the caller then uses ``csv``)."""
-    frame, present, v, puck = _pieces(fr)
-    head = frame + "," + v[0] + ","
-    ids, holder = fr.attacker_ids, fr.puck_holder
-    lines: list[str] = []
-    k = 1
-    for j in present:
-        pid = ids[j]
-        if not _plain(pid):
-            return None
-        lines.append(f"{head}attack,{pid},{v[k]},{v[k + 1]},{v[k + 2]},{v[k + 3]},"
-                     f"{'1' if pid == holder else '0'},,,,,,,,\n")
-        k += 4
-    for i, pid in enumerate(fr.defender_ids):
-        target = fr.passcut_target[i]
-        if not (_plain(pid) and (target is None or _plain(target))):
-            return None
-        end = "," if target is None else f"{target},{v[k + 10]}"
-        lines.append(f"{head}defense,{pid},{v[k]},{v[k + 1]},{v[k + 2]},{v[k + 3]},0,"
-                     f"{v[k + 4]},{v[k + 5]},{v[k + 6]},{v[k + 7]},{v[k + 8]},{v[k + 9]},"
-                     f"{end}\n")
-        k += 11
-    if puck:
-        lines.append(f"{head}puck,puck,{v[k]},{v[k + 1]},{v[k + 2]},{v[k + 3]},0,,,,,,,,\n")
-    return "".join(lines)
 
 
 class TraceWriter:

@@ -42,13 +42,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
 
 import numpy as np
 import pymunk
 
 from rink_sim.errors import ConfigError, SimulationError
-from rink_sim.sim.bodies import SpaceState, handle, writers
+from rink_sim.sim.bodies import Live, PlayerIndex, SpaceState, handle, place, writers
 from rink_sim.sim.physics import WorldParams
 from rink_sim.sim.rink import Rink
 
@@ -106,12 +105,8 @@ class World:
         ``[lo, hi_x] × [lo, hi_y]`` stretched along x or along y by the corner disc."""
         self._def_handles = [handle(b) for b in self.defender_bodies]
         self._state = SpaceState(space)
-        self._def_off: list[int] = []
-        """Where each defender's ``x, y, vx, vy`` start in :class:`SpaceState`'s list."""
-        self._att_off: list[int] = []
-        """The same for each attacker present; -1 for one absent."""
-        self._att_js: list[int] = []  # the attackers present
-        self._att_rows: list[int] = []  # their records (offset / 4)
+        self._index = PlayerIndex(self._state, self.defender_bodies, self.attacker_bodies)
+        self._def_off: list[int] = []  # PlayerIndex.defender, kept at hand
         self._order_stale = True
         self._refresh()
 
@@ -197,23 +192,12 @@ class World:
     def defender_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Defenders' positions and velocities, each (n, 2)."""
         self._refresh(always=False)
-        st = self._state.read()
-        off = self._def_off
-        pos = np.array([(st[o], st[o + 1]) for o in off], dtype=float).reshape(-1, 2)
-        vel = np.array([(st[o + 2], st[o + 3]) for o in off], dtype=float).reshape(-1, 2)
-        return pos, vel
+        return self._index.defender_arrays()
 
     def attacker_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Attackers' positions and velocities, each (m, 2); NaN rows for absent attackers."""
-        m = len(self.attacker_bodies)
         self._refresh(always=False)
-        pos = np.full((m, 2), np.nan)
-        vel = np.full((m, 2), np.nan)
-        if self._att_rows:
-            rows = np.array(self._state.read(), dtype=float).reshape(-1, 4)[self._att_rows]
-            pos[self._att_js] = rows[:, :2]
-            vel[self._att_js] = rows[:, 2:]
-        return pos, vel
+        return self._index.attacker_arrays()
 
     # ------------------------------------------------------------------ stepping
     def _begin_frame(self, u_cmd: np.ndarray, attacker_targets: np.ndarray, frame_dt: float
@@ -298,37 +282,19 @@ class World:
                 observer(self)  # it may move them
                 st, pos, vel = self._reread()
                 peak = self.max_force_applied
-        self._place_attackers(live)
+        place(live, self.space)
 
-    def _live_attackers(self, targets: np.ndarray, present: np.ndarray
-                        ) -> list[tuple[pymunk.Body, Any, float, float, int]]:
-        """``(body, handle, target x, target y, offset in the state list)`` of every attacker
-        present this frame; also learns the bodies' order in :class:`SpaceState` (attackers
-        came or went in :meth:`_begin_frame`)."""
+    def _live_attackers(self, targets: np.ndarray, present: np.ndarray) -> list[Live]:
+        """:meth:`PlayerIndex.live` after attackers came or went in :meth:`_begin_frame`."""
         self._refresh(always=False)
-        tl = targets.tolist()
-        off, bodies = self._att_off, self.attacker_bodies
-        return [(bodies[j], handle(bodies[j]), tl[j][0], tl[j][1], off[j])
-                for j, now in enumerate(present.tolist()) if now]
-
-    def _place_attackers(self, live: list[tuple[pymunk.Body, Any, float, float, int]]) -> None:
-        """Put every present attacker exactly on its recorded point at the frame's end."""
-        for body, _, tx, ty, _ in live:
-            body.position = (tx, ty)
-            self.space.reindex_shapes_for_body(body)
+        return self._index.live(targets, present)
 
     def _refresh(self, always: bool = True) -> None:
         """Learn where the defenders sit in :class:`SpaceState`'s list after bodies came or
         went (``always=False``: only when :meth:`_set_present` added or removed one since)."""
         if always or self._order_stale:
-            state = self._state
-            state.refresh()
-            self._def_off = state.offsets(self.defender_bodies)
-            att = [b for b, now in zip(self.attacker_bodies, self._present, strict=True) if now]
-            where = iter(state.offsets(att))
-            self._att_off = [next(where) if now else -1 for now in self._present]
-            self._att_js = [j for j, o in enumerate(self._att_off) if o >= 0]
-            self._att_rows = [self._att_off[j] // 4 for j in self._att_js]
+            self._index.learn(self._present)
+            self._def_off = self._index.defender
             self._order_stale = False
 
     def _reread(self) -> tuple[list[float], list[tuple[float, float]],
