@@ -149,7 +149,8 @@ class Simulation:
         holder_idx = None
         if holder is not None:
             j = self.scene.attacker_ids.index(holder)
-            seen = present.tolist()  # ascending: the holder's index among them
+            seen = (present.tolist() if isinstance(present, np.ndarray)
+                    else list(present))  # ascending: the holder's index among them
             if j in seen:
                 holder_idx = seen.index(j)
         puck = puck_vel = None

@@ -126,6 +126,8 @@ _PLAIN: dict[str, bool] = {}
 def _plain(text: str) -> bool:
     """True when ``csv.writer`` (QUOTE_MINIMAL, ``,``, ``"``, ``\\n``) writes ``text`` as is:
     no delimiter, quote, line break or other control character in it."""
+    if type(text) is not str:  # not an id this writes itself: csv's str() and quoting
+        return False
     ok = _PLAIN.get(text)
     if ok is None:
         ok = not any(ch in ',"' or ch < " " or ch == "\x7f" for ch in text)

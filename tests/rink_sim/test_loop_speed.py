@@ -197,6 +197,7 @@ def test_frame_text_is_what_csv_writes(tmp_path):
     assert "".join(frame_text(fr) or "" for fr in frames) == _csv_text(frames)
     odd = _frame(ids=("A,1", 'B"2', "C\n3", "D 4"))  # ids csv quotes: left to csv
     assert frame_text(odd) is None and frame_text(_frame(ids=("A", "B", "C", "D\r"))) is None
+    assert frame_text(_frame(ids=("A", "B", "C", 4))) is None  # type: ignore[arg-type]
     path = tmp_path / "t.csv"
     with TraceWriter(path) as tw:
         for fr in [frames[0], odd, frames[1]]:
