@@ -38,9 +38,8 @@ from __future__ import annotations
 import contextlib
 import csv
 import json
-import math
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -51,6 +50,10 @@ from rink_sim.atomic import atomic_open, atomic_path, describe_os_error
 from rink_sim.errors import DataError, OutputError
 from rink_sim.guards import MB, check_input_file, is_file
 from rink_sim.sim.frames import TraceFrame
+from rink_sim.sim.trace_rows import _f as _f  # re-exported: the trace's float format
+from rink_sim.sim.trace_rows import _fs as _fs
+from rink_sim.sim.trace_rows import frame_rows as frame_rows
+from rink_sim.sim.trace_rows import frame_text as frame_text
 
 MAX_TRACE_BYTES = 2048 * MB
 """Largest trace read (a 1,000,000-frame run of 15 players is about 1.6 GB)."""
@@ -68,60 +71,6 @@ def meta_path_for(trace_path: str | os.PathLike[str]) -> Path:
     p = Path(trace_path)
     stem = p.name[: -len(".csv")] if p.name.endswith(".csv") else p.name
     return p.with_name(stem + ".meta.json")
-
-
-def _f(v: float) -> str:
-    v = float(v)
-    if not math.isfinite(v):
-        return ""
-    if v == 0.0:
-        return "0.0"  # never "-0.0": the same state always prints the same bytes
-    return repr(v)
-
-
-def _fs(values: Iterable[float]) -> list[str]:
-    """:func:`_f` of each of ``values`` (Python floats, e.g. from ``ndarray.tolist()``)."""
-    isfinite = math.isfinite
-    return ["" if not isfinite(v) else "0.0" if v == 0.0 else repr(v) for v in values]
-
-
-def frame_rows(fr: TraceFrame) -> Iterator[list[str]]:
-    """The CSV rows of one frame: the attackers present, the defenders, then the puck when the
-    controller was given it.
-
-    Every float is written by :func:`_f`; the arrays are turned into Python floats once per frame
-    (``tolist``), which is what ``float(v)`` of each element gives."""
-    frame, t = str(fr.frame), _f(fr.t)
-    att = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2)
-    present = np.flatnonzero(np.isfinite(att).all(axis=1)).tolist()
-    if present:
-        a_xy = _fs(att[present].ravel().tolist())
-        a_v = _fs(np.asarray(fr.att_vel, dtype=float).reshape(-1, 2)[present].ravel().tolist())
-        ids, holder = fr.attacker_ids, fr.puck_holder
-        for r, j in enumerate(present):
-            pid = ids[j]
-            yield [
-                frame, t, "attack", pid, a_xy[2 * r], a_xy[2 * r + 1], a_v[2 * r],
-                a_v[2 * r + 1], "1" if pid == holder else "0", "", "", "", "", "", "", "", "",
-            ]  # fmt: skip
-    c = fr.command
-    n = len(fr.defender_ids)
-    cols = _fs(np.concatenate([
-        np.asarray(a, dtype=float).reshape(n, -1)
-        for a in (fr.def_pos, fr.def_vel, c.u, c.u_nom, c.cent, c.h)
-    ], axis=1).ravel().tolist())  # per defender: x y vx vy ux uy nx ny cx cy h
-    for i, pid in enumerate(fr.defender_ids):
-        target = fr.passcut_target[i]
-        v = cols[11 * i: 11 * i + 11]
-        yield [
-            frame, t, "defense", pid, v[0], v[1], v[2], v[3], "0", v[4], v[5], v[6], v[7], v[8],
-            v[9], target if target is not None else "", v[10] if target is not None else "",
-        ]  # fmt: skip
-    if fr.puck_vel is not None and fr.puck is not None:
-        yield [
-            frame, t, "puck", "puck", _f(fr.puck[0]), _f(fr.puck[1]), _f(fr.puck_vel[0]),
-            _f(fr.puck_vel[1]), "0", "", "", "", "", "", "", "", "",
-        ]  # fmt: skip
 
 
 class TraceWriter:
@@ -151,7 +100,11 @@ class TraceWriter:
             raise OutputError(describe_os_error(self.path, e)) from e
 
     def write(self, fr: TraceFrame) -> None:
-        self._guard(lambda: self._csv.writerows(frame_rows(fr)))
+        text = frame_text(fr)
+        if text is None:  # an id needs quoting: the csv module's own writer
+            self._guard(lambda: self._csv.writerows(frame_rows(fr)))
+        else:
+            self._guard(lambda: self._fh.write(text))
         self.n_frames += 1
 
     def close(self) -> None:
