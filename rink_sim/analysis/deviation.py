@@ -10,6 +10,7 @@ worst frame and its time), the rows sorted by the mean, largest first.
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 
 import numpy as np
@@ -26,15 +27,31 @@ def deviations(sim: np.ndarray, real: np.ndarray) -> np.ndarray:
     return assign(sim, real, real_rows=True).dist
 
 
+def deviation_csv_rows(frames: np.ndarray, t: np.ndarray, dev: np.ndarray) -> str:
+    """The rows of ``<stem>.deviation.csv`` (after its header) of frames ``frames`` at times
+    ``t`` with the killers' deviations ``dev`` (K, r); a row depends on its own frame only."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    for k in range(len(frames)):
+        w.writerow([int(frames[k]), f"{t[k]:.4f}",
+                    *("" if not np.isfinite(v) else f"{v:.3f}" for v in dev[k])])
+    return buf.getvalue()
+
+
 def write_deviation_csv(path: str | Path, frames: np.ndarray, t: np.ndarray,
                         ids: tuple[str, ...] | list[str], dev: np.ndarray) -> Path:
+    """``<stem>.deviation.csv`` of frames ``frames`` at times ``t``, deviations ``dev`` (K, r)
+    of the killers ``ids``, atomically."""
+    return write_deviation_text(path, ids, deviation_csv_rows(frames, t, dev))
+
+
+def write_deviation_text(path: str | Path, ids: tuple[str, ...] | list[str], rows: str) -> Path:
+    """``<stem>.deviation.csv`` of the killers ``ids`` with its rows already formatted
+    (:func:`deviation_csv_rows`), atomically."""
     p = Path(path)
     with atomic_open(p, "w", what="deviation", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(["frame", "t", *ids])
-        for k in range(len(frames)):
-            w.writerow([int(frames[k]), f"{t[k]:.4f}",
-                        *("" if not np.isfinite(v) else f"{v:.3f}" for v in dev[k])])
+        csv.writer(fh, lineterminator="\n").writerow(["frame", "t", *ids])
+        fh.write(rows)
     return p
 
 

@@ -39,8 +39,8 @@ import numpy as np
 
 from controllers.density import DensityGrid
 from controllers.params import Params
-from rink_sim.analysis.assignment import assign
-from rink_sim.analysis.frame_terms import CoverageFrames, goal_side_all, kernel, nearest_all
+from rink_sim.analysis.frame_measures import PER_FRAME_COLUMNS, measure, summarise
+from rink_sim.analysis.frame_terms import CoverageFrames, kernel
 from rink_sim.analysis.grid_pass import GridSeries, coverage_inputs, grid_series
 from rink_sim.analysis.measures import (
     GOAL_SIDE_RADIUS,
@@ -56,12 +56,6 @@ from rink_sim.analysis.measures import (
 from rink_sim.errors import DataError, SceneError
 from rink_sim.sim.scene import Scene, load_scene
 from rink_sim.sim.trace import Trace, read_trace
-
-PER_FRAME_COLUMNS: tuple[str, ...] = (
-    "frame", "t", "coverage_cost", "house_protection", "in_house_receivers", "lanes_blocked",
-    "goal_side_share", "marking_distance", "defenders_in_house", "matched_distance",
-)  # fmt: skip
-"""Columns of ``<stem>.metrics.csv``; empty cell = not defined in that frame."""
 
 
 # ---------------------------------------------------------------- the trace as frame arrays
@@ -178,12 +172,6 @@ def _params_for(tr: Trace) -> Params:
         raise DataError(f"trace sidecar of {str(tr.path)!r}: 'params' is invalid: {e}") from e
 
 
-def _mean(values: np.ndarray) -> float:
-    v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
-    return float(v.mean()) if len(v) else math.nan
-
-
 def evaluate_trace(trace_path: str | Path, scene: Scene | None = None,
                    params: Params | None = None, trace: Trace | None = None) -> Metrics:
     """Compute every metric of the trace at ``trace_path``.
@@ -208,27 +196,13 @@ def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None
     fr = _frames(tr, scn)
     rink = scn.rink
     geom = rink.density_geometry(prm)
-    vel = np.nan_to_num(scn.attacker_velocities(), nan=0.0)
-    goal = np.asarray(geom.goal)
     real = scn.defenders_real
-    n_k, m = fr.att.shape[:2]
-    out = {c: np.full(n_k, np.nan) for c in PER_FRAME_COLUMNS}
-    out["frame"], out["t"] = fr.frames.astype(float), fr.t
+    n_k = len(fr.frames)
     # the grid-free measures of every frame at once (elementwise: the same numbers)
-    present_all = np.all(np.isfinite(fr.att), axis=2)  # (K, m)
-    near_all = nearest_all(fr.defenders, fr.att)
-    covered_all = goal_side_all(fr.defenders, fr.att, goal, GOAL_SIDE_RADIUS)
-    n_def = fr.defenders.shape[1]
-    def_house = geom.in_house(fr.defenders.reshape(-1, 2)).reshape(n_k, n_def)
-    out["defenders_in_house"][:] = np.count_nonzero(def_house, axis=1)
-    att_house = np.zeros((n_k, m), bool)
-    att_house[present_all] = geom.in_house(fr.att[present_all])
-    near = np.full((n_k, m), np.nan)
-    covered = np.full((n_k, m), np.nan)
-    near[present_all] = near_all[present_all]
-    covered[present_all] = covered_all[present_all]
-    blocked = np.full((n_k, m), np.nan)
+    block = measure(fr.frames, fr.t, fr.att, fr.holder, fr.defenders, geom,
+                    real[fr.frames] if real is not None else None)
     if grid is None:
+        vel = np.nan_to_num(scn.attacker_velocities(), nan=0.0)
         cover = CoverageFrames(DensityGrid(rink.outline, prm, geom), geom)
         inputs = [coverage_inputs(fr.att[k], int(fr.holder[k]), fr.defenders[k], fr.puck[k],
                                   vel[fr.frames[k]], prm.puck_in_flight) for k in range(n_k)]
@@ -236,50 +210,8 @@ def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None
     elif not np.array_equal(grid.frames, fr.frames):
         raise DataError(f"trace {str(tr.path)!r}: the grid terms given are of other frames "
                         f"({len(grid.frames)} frames) than the trace's ({n_k})")
-    out["coverage_cost"][:], out["house_protection"][:] = grid.cost, grid.prot
-    cent_err = grid.cent_err
-    for k in range(n_k):
-        d = fr.defenders[k]
-        present = np.flatnonzero(present_all[k])
-        h = int(fr.holder[k])
-        if len(present):
-            out["marking_distance"][k] = near[k, present].mean()
-            out["goal_side_share"][k] = covered[k, present].mean()
-        receivers = present[(present != h) & att_house[k, present]] if h >= 0 else present[:0]
-        if len(receivers):
-            lanes = lanes_blocked(d, fr.att[k, h], fr.att[k, receivers])
-            blocked[k, receivers] = lanes
-            out["in_house_receivers"][k] = len(receivers)
-            out["lanes_blocked"][k] = np.count_nonzero(lanes)
-    if real is not None:  # every frame at once (rink_sim.analysis.assignment)
-        out["matched_distance"][:] = assign(fr.defenders, real[fr.frames]).matched_mean()
-    lane_frames = np.isfinite(out["in_house_receivers"])
-    half = np.isfinite(near) & (fr.att[..., 0] <= geom.half_x)
-    summary = {
-        "frames": float(n_k),
-        "duration_s": float(fr.t[-1] - fr.t[0]),
-        "coverage_cost_mean": _mean(out["coverage_cost"]),
-        "coverage_cost_final": float(out["coverage_cost"][-1]),
-        "house_protection": _mean(out["house_protection"]),
-        "lane_frames": float(np.count_nonzero(lane_frames)),
-        "lane_block_all": _mean(out["lanes_blocked"][lane_frames]
-                                == out["in_house_receivers"][lane_frames])
-        if np.any(lane_frames) else math.nan,
-        "lane_block_rate": _ratio(out["lanes_blocked"], out["in_house_receivers"]),
-        "goal_side": _mean(covered),
-        "marking_distance": _mean(near),
-        "marking_distance_half": _mean(near[half]),
-        "defenders_in_house": _mean(out["defenders_in_house"]),
-        "matched_distance": _mean(out["matched_distance"]),
-        "centroid_check_m": cent_err,
-        "facing_play_share": _facing_share(tr.meta),
-    }
-    per_attacker = {
-        a: {"marking_distance": _mean(near[:, j]), "goal_side": _mean(covered[:, j]),
-            "lane_blocked": _mean(blocked[:, j]),
-            "frames_present": float(np.count_nonzero(np.isfinite(near[:, j])))}
-        for j, a in enumerate(scn.attacker_ids)
-    }
+    out, summary, per_attacker = summarise(block, grid, _facing_share(tr.meta),
+                                           tuple(scn.attacker_ids))
     defence = str(((tr.meta or {}).get("defence") or {}).get("name", "paper"))
     return Metrics(Path(trace_path), scn.name, prm.p, summary, out, per_attacker, defence)
 
@@ -291,12 +223,6 @@ def _facing_share(meta: dict[str, Any] | None) -> float:
     share = ((meta or {}).get("facing_play") or {}).get("share")
     return float(share) if isinstance(share, int | float) and not isinstance(share, bool) \
         else math.nan
-
-
-def _ratio(num: np.ndarray, den: np.ndarray) -> float:
-    ok = np.isfinite(num) & np.isfinite(den)
-    total = float(den[ok].sum())
-    return float(num[ok].sum()) / total if total > 0 else math.nan
 
 
 __all__ = [

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from pathlib import Path
@@ -33,12 +34,26 @@ def _num(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
+def metrics_csv_rows(per_frame: dict[str, np.ndarray]) -> str:
+    """The rows of ``<stem>.metrics.csv`` (after its header) of the per-frame columns
+    ``per_frame`` (:data:`PER_FRAME_COLUMNS`); a row depends on its own frame only, so the rows
+    of consecutive blocks of frames joined are the rows of all of them."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    cols = [per_frame[c] for c in PER_FRAME_COLUMNS]
+    for row in zip(*cols, strict=True):
+        w.writerow([_cell(c, v) for c, v in zip(PER_FRAME_COLUMNS, row, strict=True)])
+    return buf.getvalue()
+
+
 def write_metrics(metrics: Metrics, stem: str | Path,
-                  chart: dict[str, bytes] | None = None) -> list[Path]:
+                  chart: dict[str, bytes] | None = None, csv_rows: str | None = None
+                  ) -> list[Path]:
     """Write ``<stem>.metrics.json`` (summary, per attacker, definitions), ``<stem>.metrics.csv``
     (per frame, :data:`PER_FRAME_COLUMNS`) and, when real defenders were matched,
     ``<stem>.matched.png`` and ``<stem>.matched.svg`` (:func:`plot_matched`; ``chart``: those
-    files already drawn, format -> bytes, e.g. by the metrics process); each atomically.
+    files already drawn, format -> bytes, e.g. by the metrics process; ``csv_rows``: the
+    CSV's rows already formatted, :func:`metrics_csv_rows`); each atomically.
     Returns the paths written."""
     stem = Path(stem)
     js, cs, png = (stem.with_name(stem.name + s) for s in (".metrics.json", ".metrics.csv",
@@ -59,11 +74,8 @@ def write_metrics(metrics: Metrics, stem: str | Path,
         json.dump(doc, fh, indent=2, sort_keys=True, allow_nan=False)
         fh.write("\n")
     with atomic_open(cs, "w", what="metrics", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(PER_FRAME_COLUMNS)
-        cols = [metrics.per_frame[c] for c in PER_FRAME_COLUMNS]
-        for row in zip(*cols, strict=True):
-            w.writerow([_cell(c, v) for c, v in zip(PER_FRAME_COLUMNS, row, strict=True)])
+        csv.writer(fh, lineterminator="\n").writerow(PER_FRAME_COLUMNS)
+        fh.write(csv_rows if csv_rows is not None else metrics_csv_rows(metrics.per_frame))
     written = [js, cs]
     if chart is not None:
         for dest, fmt in zip(chart_paths(png, FORMATS), FORMATS, strict=True):

@@ -226,18 +226,31 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     def metrics(proc: Any = None) -> list[Path]:
         """The metrics of the trace (written while the video is finished, if there is one);
-        ``proc``: the :class:`~rink_sim.runs.metricproc.MetricsProcess` that computed the grid
-        terms and draws the matched chart meanwhile."""
+        ``proc``: the :class:`~rink_sim.runs.metricproc.MetricsProcess` that measured every
+        frame while the run simulated and draws the matched chart meanwhile."""
+        from rink_sim.analysis.metrics_io import metrics_stem, write_metrics
+
+        pre = proc.finish() if proc is not None else None
+        if pre is not None:  # the child measured every frame: only the files are left
+            from rink_sim.runs.metricproc import metrics_for, write_answer
+            from rink_sim.sim.trace import read_meta
+
+            m = metrics_for(pre, proc.sent, trace, scene, read_meta(trace))
+            if m is not None:
+                evaluated["metrics"] = m
+                written, evaluated["deviation"] = write_answer(m, pre, proc, trace, scene)
+                evaluated["written"] = written
+                return list(written)
+            pre = None  # not this trace's (warned): all of it here
         from rink_sim.analysis.deviation import write_deviation
         from rink_sim.analysis.metrics import evaluate
-        from rink_sim.analysis.metrics_io import metrics_stem, write_metrics
         from rink_sim.runs.metricproc import chart_for, grid_for
         from rink_sim.sim.trace import read_trace
 
         tr = read_trace(trace)  # once, for the metrics and the deviation table
-        grid = grid_for(proc.finish(), tr) if proc is not None else None
+        grid = grid_for(pre, tr) if pre is not None else None
         m = evaluated["metrics"] = evaluate(tr, scene, grid=grid)
-        chart = chart_for(proc.chart(), m) if proc is not None else None
+        chart = chart_for(proc.chart(), m) if pre is not None else None
         written = write_metrics(m, metrics_stem(trace), chart)
         dev = evaluated["deviation"] = write_deviation(trace, scene, tr)
         if dev is not None:

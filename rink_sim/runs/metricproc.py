@@ -53,6 +53,11 @@ numba and its kernel), about what 1,200 frames take to simulate, so on a shorter
 simulation would wait for it (finland, 721 frames: 2.45 s with it against 2.2 s without)."""
 
 
+BATCH = 64
+"""Frames handed to the child in one message: one pickle, one wake-up and one system call per
+batch rather than per frame; the child is at most this many frames behind at the end."""
+
+
 def supported() -> bool:
     """Can this platform run the metrics process (POSIX file descriptors passed at spawn)?"""
     return os.name == "posix" and hasattr(os, "set_blocking")
@@ -175,10 +180,18 @@ def decode_values(raw: bytes, m: int, n: int
 @dataclass(frozen=True)
 class Precomputed:
     """The child's first answer: the grid terms and the parameters it used (as the sidecar
-    holds them)."""
+    holds them), and every other metric of the frames it was handed
+    (:mod:`rink_sim.analysis.frame_measures`): the per-frame columns, the summary (the
+    sidecar's facing share still NaN) and the per-attacker figures, the metrics CSV's rows and,
+    for scenes with real defenders, the deviation CSV's rows and table rows."""
 
     grid: Any  # rink_sim.analysis.grid_pass.GridSeries
     params: dict[str, Any]
+    per_frame: dict[str, np.ndarray]
+    summary: dict[str, float]
+    per_attacker: dict[str, dict[str, float]]
+    csv_rows: str
+    deviation: tuple[str, list[dict[str, Any]]] | None
 
 
 @dataclass(frozen=True)
@@ -202,6 +215,52 @@ def grid_for(pre: Precomputed | None, tr: Trace) -> Any:
                        "trace's; computing the metrics in this process")
         return None
     return pre.grid
+
+
+def metrics_for(pre: Precomputed | None, sent: np.ndarray, trace: Path, scene: Scene,
+                meta: dict[str, Any] | None) -> Any:
+    """The :class:`~rink_sim.analysis.metrics.Metrics` of trace ``trace`` (its sidecar
+    ``meta``) from the child's answer ``pre``, when that is for exactly the frames handed to it
+    (``sent``, in the trace's order: strictly increasing) and the sidecar's parameters, else
+    None: what :func:`rink_sim.analysis.metrics.evaluate` computes from the file."""
+    from rink_sim.analysis.metrics import Metrics, _facing_share
+
+    if pre is None:
+        return None
+    frames = pre.grid.frames
+    if (pre.params != (meta or {}).get("params") or len(sent) == 0
+            or not np.array_equal(frames, sent) or np.any(np.diff(sent) <= 0)
+            or not np.array_equal(pre.per_frame["frame"], frames.astype(float))):
+        logger.warning("the metrics process evaluated other frames or parameters than the "
+                       "trace's; computing the metrics in this process")
+        return None
+    summary = dict(pre.summary)
+    summary["facing_play_share"] = _facing_share(meta)
+    defence = str(((meta or {}).get("defence") or {}).get("name", "paper"))
+    return Metrics(Path(trace), scene.name, Params.from_dict(pre.params).p, summary,
+                   pre.per_frame, pre.per_attacker, defence)
+
+
+def write_answer(metrics: Any, pre: Precomputed, proc: MetricsProcess, trace: Path,
+                 scene: Scene) -> tuple[list[Path], tuple[Path, list[dict[str, Any]]] | None]:
+    """Write the metrics files of trace ``trace`` from the child's answer ``pre`` (``metrics``:
+    :func:`metrics_for`'s): the deviation CSV while the child draws the matched chart, then the
+    metrics JSON and CSV and the chart (:func:`rink_sim.analysis.metrics_io.write_metrics`;
+    drawn here if the child's is not the one of ``metrics``). Returns the paths written in
+    :func:`write_metrics`' order and the deviation CSV's, and the deviation's (path, table rows)
+    (None without real defenders)."""
+    from rink_sim.analysis.deviation import write_deviation_text
+    from rink_sim.analysis.metrics_io import metrics_stem, write_metrics
+
+    stem = metrics_stem(trace)
+    deviation = None
+    if pre.deviation is not None:
+        rows, table = pre.deviation
+        path = write_deviation_text(stem.with_name(stem.name + ".deviation.csv"),
+                                    scene.defender_ids, rows)
+        deviation = (path, table)
+    written = write_metrics(metrics, stem, chart_for(proc.chart(), metrics), pre.csv_rows)
+    return written + ([deviation[0]] if deviation is not None else []), deviation
 
 
 def chart_for(drawn: MatchedChart | None, metrics: Any) -> dict[str, bytes] | None:
@@ -235,6 +294,13 @@ class MetricsProcess:
         self._feed: Any = None
         self._proc: subprocess.Popen[bytes] | None = None
         self._log: Any = None
+        self._batch: list[tuple[int, int, int, bytes]] = []
+        self._sent: list[int] = []
+
+    @property
+    def sent(self) -> np.ndarray:
+        """The frames handed to the child so far, in order."""
+        return np.array(self._sent, dtype=int)
 
     @property
     def pid(self) -> int | None:
@@ -271,12 +337,24 @@ class MetricsProcess:
         if fr.attacker_ids != self.attacker_ids:
             self._fail("a frame's attackers are not the scene's")
             return
+        self._batch.append(frame_values(fr, self.attacker_ids))
+        self._sent.append(int(fr.frame))
+        if len(self._batch) >= BATCH:
+            self._flush()
+
+    def _flush(self) -> bool:
+        """Hand the frames gathered to the child in one message; False when it has gone."""
         from rink_sim.render.feed import FeedClosed
 
+        batch, self._batch = self._batch, []
+        if not batch:
+            return True
         try:
-            self._feed.send_object(frame_values(fr, self.attacker_ids))
+            self._feed.send_object(batch)
         except FeedClosed:
             self._fail(self._died())
+            return False
+        return True
 
     def finish(self) -> Precomputed | None:
         """End the stream and wait for the child's grid terms; None (and :attr:`failed` says
@@ -285,6 +363,8 @@ class MetricsProcess:
             return None
         from rink_sim.render.feed import FeedClosed
 
+        if not self._flush():
+            return None
         try:
             self._feed.end()
         except FeedClosed:

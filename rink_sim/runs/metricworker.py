@@ -2,13 +2,16 @@
 
 Started by :class:`rink_sim.runs.metricproc.MetricsProcess`, never by hand. It reads the set-up
 (the scene, the parameters as the sidecar holds them, whether to draw the matched chart) and
-then one frame after another from the feed (:func:`rink_sim.render.feed.read_feed`), adds each
-to a :class:`~rink_sim.analysis.grid_pass.GridPass` (the compiled kernel when numba is there,
-numpy's two passes otherwise). At the end of the stream it writes its answers, pickled, to its
-standard output (the only thing written there: anything else printed goes to standard error):
-the :class:`~rink_sim.runs.metricproc.Precomputed` grid terms at once, then, for scenes with
-real defenders, the :class:`~rink_sim.runs.metricproc.MatchedChart` (drawn while the parent
-evaluates the rest).
+then one batch of frames after another from the feed (:func:`rink_sim.render.feed.read_feed`):
+it adds each frame to a :class:`~rink_sim.analysis.grid_pass.GridPass` (the compiled kernel
+when numba is there, numpy's two passes otherwise), measures the batch's grid-free metrics
+(:func:`rink_sim.analysis.frame_measures.measure`, the matched distance and the deviations
+included) and formats its rows of the metrics and deviation CSVs, so that at the end of the
+stream only the summary is left. It then writes its answers, pickled, to its standard output
+(the only thing written there: anything else printed goes to standard error): the
+:class:`~rink_sim.runs.metricproc.Precomputed` metrics at once, then, for scenes with real
+defenders, the :class:`~rink_sim.runs.metricproc.MatchedChart` (drawn while the parent writes
+the files).
 
 Exit status: 0 with the answer written; 1 on an error, with one line on stderr; 3 when the
 parent went away without ending the stream. Ctrl-C is the parent's to handle (it kills this
@@ -27,19 +30,24 @@ EXIT_ORPHAN = 3
 
 
 def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO) -> None:
-    """The grid terms of every frame of the feed, then (with real defenders) the matched
-    chart, each written to ``out`` as soon as it is ready."""
+    """Every metric of the frames of the feed, batch after batch as they come, then (with real
+    defenders) the matched chart, each written to ``out`` as soon as it is ready."""
+    import math
+
     import numpy as np
 
     from controllers.density import DensityGrid
     from controllers.params import Params
+    from rink_sim.analysis.deviation import deviation_csv_rows, deviation_rows, deviations
+    from rink_sim.analysis.frame_measures import join, measure, summarise
     from rink_sim.analysis.frame_terms import CoverageFrames, kernel
     from rink_sim.analysis.grid_pass import GridPass, coverage_inputs
+    from rink_sim.analysis.metrics_io import metrics_csv_rows
     from rink_sim.render.feed import read_feed
     from rink_sim.runs.metricproc import MatchedChart, Precomputed, decode_values
 
-    frames = read_feed(ring, ctrl, ack)
-    setup: dict[str, Any] = next(frames)
+    batches = read_feed(ring, ctrl, ack)
+    setup: dict[str, Any] = next(batches)
     scene, prm = setup["scene"], Params.from_dict(setup["params"])
     chart = bool(setup["chart"])
     jit = kernel()  # numba and the cached kernel load now, while the parent simulates
@@ -50,27 +58,45 @@ def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO) -> None:
     geom = scene.rink.density_geometry(prm)
     gp = GridPass(CoverageFrames(DensityGrid(scene.rink.outline, prm, geom), geom), jit)
     vel = np.nan_to_num(scene.attacker_velocities(), nan=0.0)
-    ts: list[float] = []
-    defenders: list[np.ndarray] = []
+    real = scene.defenders_real
     m = len(scene.attacker_ids)
-    for frame, holder, n, raw in frames:
-        t, att, d, puck, cent = decode_values(raw, m, n)
-        gp.add(frame, coverage_inputs(att, holder, d, puck, vel[frame], prm.puck_in_flight),
-               cent)
-        if chart:
-            ts.append(t)
-            defenders.append(d)
+    blocks, csv_parts, dev_parts, devs = [], [], [], []
+    for batch in batches:
+        values = [decode_values(raw, m, n) for _, _, n, raw in batch]
+        frames = np.array([b[0] for b in batch], dtype=int)
+        holder = np.array([b[1] for b in batch], dtype=np.intp)
+        for (frame, h, _, _), (_, att, d, puck, cent) in zip(batch, values, strict=True):
+            gp.add(frame, coverage_inputs(att, h, d, puck, vel[frame], prm.puck_in_flight),
+                   cent)
+        t = np.array([v[0] for v in values], float)
+        defenders = np.stack([v[2] for v in values])
+        block = measure(frames, t, np.stack([v[1] for v in values]), holder, defenders, geom,
+                        real[frames] if real is not None else None)
+        block.out["coverage_cost"][:] = gp.cost[-len(batch):]
+        block.out["house_protection"][:] = gp.prot[-len(batch):]
+        blocks.append(block)
+        csv_parts.append(metrics_csv_rows(block.out))
+        if real is not None:
+            dev = deviations(defenders, real[frames])
+            devs.append(dev)
+            dev_parts.append(deviation_csv_rows(frames, t, dev))
+    if not blocks:
+        raise ValueError("the stream ended without a frame")
     grid = gp.result()
-    _send(out, Precomputed(grid, setup["params"]))
+    per_frame, summary, per_attacker = summarise(join(blocks), grid, math.nan,
+                                                 tuple(scene.attacker_ids))
+    deviation = None
+    if real is not None:
+        deviation = ("".join(dev_parts),
+                     deviation_rows(scene.defender_ids, per_frame["t"], np.concatenate(devs)))
+    _send(out, Precomputed(grid, setup["params"], per_frame, summary, per_attacker,
+                           "".join(csv_parts), deviation))
     if not chart:
         return
-    from rink_sim.analysis.assignment import assign
     from rink_sim.analysis.charts import render_chart
     from rink_sim.analysis.metrics_io import matched_panel
 
-    t_all = np.array(ts, float)
-    matched = (assign(np.stack(defenders), scene.defenders_real[grid.frames]).matched_mean()
-               if ts else np.zeros(0))
+    t_all, matched = per_frame["t"], per_frame["matched_distance"]
     panel = matched_panel(t_all, matched, scene.name, prm.p)
     _send(out, MatchedChart(t_all, matched, render_chart(panel) if panel is not None else None))
 
