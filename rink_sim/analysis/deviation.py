@@ -10,7 +10,7 @@ worst frame and its time), the rows sorted by the mean, largest first.
 from __future__ import annotations
 
 import csv
-import io
+import math
 from pathlib import Path
 
 import numpy as np
@@ -29,13 +29,22 @@ def deviations(sim: np.ndarray, real: np.ndarray) -> np.ndarray:
 
 def deviation_csv_rows(frames: np.ndarray, t: np.ndarray, dev: np.ndarray) -> str:
     """The rows of ``<stem>.deviation.csv`` (after its header) of frames ``frames`` at times
-    ``t`` with the killers' deviations ``dev`` (K, r); a row depends on its own frame only."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
+    ``t`` with the killers' deviations ``dev`` (K, r); a row depends on its own frame only.
+
+    The frame as an integer, ``t`` to 4 decimals, each deviation to 3 (``%`` formats a float as
+    ``format`` does), an empty cell where it is NaN: the cells need no quoting, so a row is
+    its cells joined by commas, formatted at once where every deviation of the frame is
+    known."""
+    fast = "%d,%.4f" + ",%.3f" * dev.shape[1] + "\n"
+    full = np.isfinite(dev).all(axis=1)
+    lines = []
     for k in range(len(frames)):
-        w.writerow([int(frames[k]), f"{t[k]:.4f}",
-                    *("" if not np.isfinite(v) else f"{v:.3f}" for v in dev[k])])
-    return buf.getvalue()
+        if full[k]:
+            lines.append(fast % (int(frames[k]), t[k], *dev[k].tolist()))
+        else:
+            cells = ["" if not math.isfinite(v) else f"{v:.3f}" for v in dev[k].tolist()]
+            lines.append(",".join([str(int(frames[k])), f"{t[k]:.4f}", *cells]) + "\n")
+    return "".join(lines)
 
 
 def write_deviation_csv(path: str | Path, frames: np.ndarray, t: np.ndarray,

@@ -23,6 +23,8 @@ import pytest
 from real_data import REAL, require_real
 
 from controllers.params import Params
+from rink_sim.analysis import deviation as deviation_mod
+from rink_sim.analysis import metrics as metrics_mod
 from rink_sim.analysis.metrics import _frames, evaluate_trace
 from rink_sim.analysis.metrics_io import format_table
 from rink_sim.cli.main import main
@@ -129,13 +131,23 @@ def test_the_metrics_process_did_the_grid_terms(tmp_path, monkeypatch):
         got["pre"] = pre = real_finish(self)
         return pre
 
+    def no_evaluate(*args, **kwargs):
+        raise AssertionError("the parent evaluated the trace")
+
     monkeypatch.setattr(MetricsProcess, "finish", finish)
+    monkeypatch.setattr(metrics_mod, "evaluate", no_evaluate)
+    monkeypatch.setattr(deviation_mod, "write_deviation", no_evaluate)
+    monkeypatch.setattr(metricproc, "BATCH", 8)  # 31 frames: three batches and a remainder
     assert main(["run", "--scene", "finland", "--no-video", "-q", "--duration", "1",
                  "--trace", str(tmp_path / "t.trace.csv")]) == 0
-    assert got["pre"] is not None and len(got["pre"].grid.frames) == 31
+    pre = got["pre"]
+    assert pre is not None and len(pre.grid.frames) == 31
+    assert np.array_equal(pre.per_frame["frame"], np.arange(31.0))
+    assert pre.csv_rows.count("\n") == 31 and pre.deviation is None
 
 
-@pytest.mark.parametrize("how", ["no start", "fails at once", "killed mid-run"])
+@pytest.mark.parametrize("how", ["no start", "fails at once", "killed mid-run",
+                                 "killed between batches", "fails at the end"])
 def test_a_failing_child_falls_back(tmp_path, capsys, caplog, monkeypatch, how):
     if how == "no start":
         def refuse(*args, **kwargs):
@@ -144,7 +156,18 @@ def test_a_failing_child_falls_back(tmp_path, capsys, caplog, monkeypatch, how):
         monkeypatch.setattr(metricproc.subprocess, "Popen", refuse)
     elif how == "fails at once":
         monkeypatch.setattr(MetricsProcess, "WORKER", "rink_sim.no_such_module")
+    elif how == "fails at the end":  # an answer for other frames: not used
+        real_send = MetricsProcess.send
+
+        def send(self, fr):
+            real_send(self, fr)
+            if fr.frame == 3:
+                self._sent.append(-1)
+
+        monkeypatch.setattr(MetricsProcess, "send", send)
     else:
+        if how == "killed between batches":
+            monkeypatch.setattr(metricproc, "BATCH", 4)
         real_send = MetricsProcess.send
 
         def send(self, fr):
