@@ -151,16 +151,24 @@ def frame_values(fr: TraceFrame, attacker_ids: tuple[str, ...]
     ``t``, the attackers (m, 2; NaN where absent: not written), the defenders (n, 2), the puck
     row's position (NaN without one) and the centroids (n, 2) (:func:`decode_values`)."""
     att = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2)
+    d = np.asarray(fr.def_pos, dtype=float).ravel()
+    cent = np.asarray(fr.command.cent, dtype=float).ravel()
     present = np.isfinite(att).all(axis=1)
     holder = -1
     if fr.puck_holder is not None and fr.puck_holder in attacker_ids:
         j = attacker_ids.index(fr.puck_holder)
         holder = j if present[j] else -1
-    puck = fr.puck if fr.puck_vel is not None and fr.puck is not None else _NO_PUCK
-    v = trace_numbers(np.concatenate([
-        (fr.t,), att.ravel(), np.asarray(fr.def_pos, dtype=float).ravel(),
-        np.asarray(puck, dtype=float).ravel(), np.asarray(fr.command.cent, dtype=float).ravel()]))
-    v[1:1 + att.size][~np.repeat(present, 2)] = np.nan
+    a, b = 1 + att.size, 1 + att.size + d.size
+    v = np.empty(b + 2 + cent.size)
+    v[0] = fr.t
+    v[1:a] = att.ravel()
+    v[a:b] = d
+    v[b:b + 2] = fr.puck if fr.puck_vel is not None and fr.puck is not None else _NO_PUCK
+    v[b + 2:] = cent
+    v += 0.0  # as trace_numbers: -0.0 as 0.0, anything not finite NaN
+    v[~np.isfinite(v)] = np.nan
+    if not present.all():
+        v[1:a][~np.repeat(present, 2)] = np.nan
     return int(fr.frame), holder, len(fr.defender_ids), v.tobytes()
 
 
