@@ -128,4 +128,8 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:]))
+    code = main(sys.argv[1:])
+    if code == 0:  # every answer is written and flushed: skip the interpreter's teardown
+        sys.stderr.flush()  # (numba's and matplotlib's, ~0.1 s the parent would wait for)
+        os._exit(0)
+    raise SystemExit(code)
