@@ -1,15 +1,17 @@
-"""The metrics' grid terms of a headless run computed in a second process while it simulates.
+"""The metrics of a headless run computed in a second process while it simulates.
 
-The grid terms (J, house protection and the self-check of every frame,
-:mod:`rink_sim.analysis.grid_pass`) are most of the metrics' cost, and a frame's need only that
-frame. :class:`MetricsProcess` starts a child (:mod:`rink_sim.runs.metricworker`) before the
+A frame's metrics need only that frame (the grid terms, :mod:`rink_sim.analysis.grid_pass`,
+most of the cost; the grid-free measures, :mod:`rink_sim.analysis.frame_measures`).
+:class:`MetricsProcess` starts a child (:mod:`rink_sim.runs.metricworker`) before the
 simulation, which loads numba's kernel and matplotlib while the defence is built, and hands it
-each frame as the trace will hold it (:func:`frame_values`: the trace's numbers, so the child
-computes what :func:`rink_sim.analysis.metrics.evaluate` would from the file). The frames go
-through the video's shared-memory feed (:mod:`rink_sim.render.feed`): the simulation never
-waits unless the child falls 1024 frames behind. After the run the child answers with the
-:class:`~rink_sim.analysis.grid_pass.GridSeries` and, for scenes with real defenders, the matched
-chart drawn (PNG and SVG bytes), and only the cheap vectorised rest of the metrics is left.
+the frames as the trace will hold them (:func:`frame_values`: the trace's numbers, so the child
+computes what :func:`rink_sim.analysis.metrics.evaluate` would from the file), :data:`BATCH` to
+a message. The frames go through the video's shared-memory feed (:mod:`rink_sim.render.feed`):
+the simulation never waits unless the child falls 1024 messages behind. The child measures each
+batch as it comes; after the run it answers with every metric and the CSVs' rows
+(:class:`~rink_sim.runs.metricanswer.Precomputed`) and, for scenes with real defenders, the
+matched chart drawn (PNG and SVG bytes), so only the files are left to write
+(:mod:`rink_sim.runs.metricanswer`).
 
 Failures never hang and never change a number: a child that cannot start, dies or fails is
 reported in one warning line and the metrics are computed in this process instead (the same
@@ -29,7 +31,6 @@ import subprocess
 import sys
 import tempfile
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -37,9 +38,16 @@ from typing import Any
 import numpy as np
 
 from controllers.params import Params
+from rink_sim.runs.metricanswer import (  # noqa: F401  (the answers, re-exported)
+    MatchedChart,
+    Precomputed,
+    chart_for,
+    grid_for,
+    metrics_for,
+    write_answer,
+)
 from rink_sim.sim.frames import TraceFrame
 from rink_sim.sim.scene import Scene
-from rink_sim.sim.trace import Trace
 
 logger = logging.getLogger(__name__)
 
@@ -183,103 +191,6 @@ def decode_values(raw: bytes, m: int, n: int
     a, d = 1 + 2 * m, 1 + 2 * m + 2 * n
     return (float(v[0]), v[1:a].reshape(m, 2), v[a:d].reshape(n, 2), v[d:d + 2],
             v[d + 2:].reshape(n, 2))
-
-
-@dataclass(frozen=True)
-class Precomputed:
-    """The child's first answer: the grid terms and the parameters it used (as the sidecar
-    holds them), and every other metric of the frames it was handed
-    (:mod:`rink_sim.analysis.frame_measures`): the per-frame columns, the summary (the
-    sidecar's facing share still NaN) and the per-attacker figures, the metrics CSV's rows and,
-    for scenes with real defenders, the deviation CSV's rows and table rows."""
-
-    grid: Any  # rink_sim.analysis.grid_pass.GridSeries
-    params: dict[str, Any]
-    per_frame: dict[str, np.ndarray]
-    summary: dict[str, float]
-    per_attacker: dict[str, dict[str, float]]
-    csv_rows: str
-    deviation: tuple[str, list[dict[str, Any]]] | None
-
-
-@dataclass(frozen=True)
-class MatchedChart:
-    """The child's second answer, for scenes with real defenders: the chart (format -> bytes)
-    and the times and matched distances it was drawn from."""
-
-    t: np.ndarray
-    matched: np.ndarray
-    chart: dict[str, bytes] | None
-
-
-def grid_for(pre: Precomputed | None, tr: Trace) -> Any:
-    """``pre``'s grid terms when they are those of trace ``tr`` (its frames, and the parameters
-    of its sidecar, which :func:`rink_sim.analysis.metrics.evaluate` uses), else None."""
-    if pre is None:
-        return None
-    if pre.params != (tr.meta or {}).get("params") or not np.array_equal(
-            pre.grid.frames, np.unique(tr["frame"])):
-        logger.warning("the metrics process evaluated other frames or parameters than the "
-                       "trace's; computing the metrics in this process")
-        return None
-    return pre.grid
-
-
-def metrics_for(pre: Precomputed | None, sent: np.ndarray, trace: Path, scene: Scene,
-                meta: dict[str, Any] | None) -> Any:
-    """The :class:`~rink_sim.analysis.metrics.Metrics` of trace ``trace`` (its sidecar
-    ``meta``) from the child's answer ``pre``, when that is for exactly the frames handed to it
-    (``sent``, in the trace's order: strictly increasing) and the sidecar's parameters, else
-    None: what :func:`rink_sim.analysis.metrics.evaluate` computes from the file."""
-    from rink_sim.analysis.metrics import Metrics, _facing_share
-
-    if pre is None:
-        return None
-    frames = pre.grid.frames
-    if (pre.params != (meta or {}).get("params") or len(sent) == 0
-            or not np.array_equal(frames, sent) or np.any(np.diff(sent) <= 0)
-            or not np.array_equal(pre.per_frame["frame"], frames.astype(float))):
-        logger.warning("the metrics process evaluated other frames or parameters than the "
-                       "trace's; computing the metrics in this process")
-        return None
-    summary = dict(pre.summary)
-    summary["facing_play_share"] = _facing_share(meta)
-    defence = str(((meta or {}).get("defence") or {}).get("name", "paper"))
-    return Metrics(Path(trace), scene.name, Params.from_dict(pre.params).p, summary,
-                   pre.per_frame, pre.per_attacker, defence)
-
-
-def write_answer(metrics: Any, pre: Precomputed, proc: MetricsProcess, trace: Path,
-                 scene: Scene) -> tuple[list[Path], tuple[Path, list[dict[str, Any]]] | None]:
-    """Write the metrics files of trace ``trace`` from the child's answer ``pre`` (``metrics``:
-    :func:`metrics_for`'s): the deviation CSV while the child draws the matched chart, then the
-    metrics JSON and CSV and the chart (:func:`rink_sim.analysis.metrics_io.write_metrics`;
-    drawn here if the child's is not the one of ``metrics``). Returns the paths written in
-    :func:`write_metrics`' order and the deviation CSV's, and the deviation's (path, table rows)
-    (None without real defenders)."""
-    from rink_sim.analysis.deviation import write_deviation_text
-    from rink_sim.analysis.metrics_io import metrics_stem, write_metrics
-
-    stem = metrics_stem(trace)
-    deviation = None
-    if pre.deviation is not None:
-        rows, table = pre.deviation
-        path = write_deviation_text(stem.with_name(stem.name + ".deviation.csv"),
-                                    scene.defender_ids, rows)
-        deviation = (path, table)
-    written = write_metrics(metrics, stem, chart_for(proc.chart(), metrics), pre.csv_rows)
-    return written + ([deviation[0]] if deviation is not None else []), deviation
-
-
-def chart_for(drawn: MatchedChart | None, metrics: Any) -> dict[str, bytes] | None:
-    """The chart ``drawn`` when it was drawn from exactly ``metrics``' times and matched
-    distances (:class:`rink_sim.analysis.metrics.Metrics`), else None (the caller draws it)."""
-    if drawn is None or drawn.chart is None:
-        return None
-    same = (np.array_equal(drawn.t, metrics.per_frame["t"])
-            and np.array_equal(drawn.matched, metrics.per_frame["matched_distance"],
-                               equal_nan=True))
-    return drawn.chart if same else None
 
 
 class MetricsProcess:

@@ -217,3 +217,30 @@ def test_answers_for_other_frames_are_not_used(tmp_path):
     assert metricproc.grid_for(pre, tr_short) is pre.grid
     other = trace_from_frames(frames[:-1], meta={"params": Params(p=5.0).to_dict()})
     assert metricproc.grid_for(pre, other) is None
+
+
+def test_a_failed_write_leaves_no_metrics_file(tmp_path, monkeypatch):
+    """The child's answer is written all or nothing: the deviation CSV (written first) goes
+    when the metrics files cannot be written (``write_answer`` removes it, and the command's
+    scope discards what it wrote)."""
+    require_real()
+    from rink_sim.analysis import metrics_io
+    from rink_sim.data.bdc import import_bdc
+    from rink_sim.errors import OutputError
+    from rink_sim.sim.scene import save_scene
+
+    path = tmp_path / "pp.json"
+    save_scene(import_bdc(REAL / LONG_PP, start=30.0, end=31.0), path)
+    used = []
+
+    def full_disk(*args, **kwargs):
+        used.append(args[3] if len(args) > 3 else kwargs.get("csv_rows"))
+        raise OutputError("metrics 'x': the disk is full")
+
+    monkeypatch.setattr(metrics_io, "write_metrics", full_disk)
+    out = tmp_path / "out"
+    out.mkdir()
+    assert main(["run", "--scene", str(path), "--no-video", "-q",
+                 "--trace", str(out / "t.trace.csv")]) != 0
+    assert used and used[0] is not None  # the child's answer was being written
+    assert sorted(p.name for p in out.iterdir() if "trace" not in p.name) == []
