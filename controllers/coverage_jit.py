@@ -106,91 +106,189 @@ def _pairwise_y(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int) -> np
 
 
 @njit(cache=True, nogil=True)
-def column_runs(x: np.ndarray, xs: np.ndarray, ny: int, inv_h: float, t0: float,
-                pi: np.ndarray, pj: np.ndarray, pair_of: np.ndarray, first: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`controllers.coverage.column_runs` for n ≥ 2 defenders (the same operations in the
-    same order)."""
-    n, nx = x.shape[0], xs.shape[0]
-    lo = np.zeros((n, nx), dtype=np.intp)
-    hi = np.full((n, nx), ny, dtype=np.intp)
+def _pairwise2(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
+               ) -> tuple[np.float32, np.float32]:
+    """``(_pairwise(a, lo, n), _pairwise_y(a, lo, n, ys, row0))`` in one pass over the cells
+    (the same two sums, each in its own accumulators: the same bits)."""
+    if n < 8:
+        res, rey = np.float32(0.0), np.float32(0.0)
+        for i in range(lo, lo + n):
+            res += a[i]
+            rey += a[i] * ys[i - row0]
+        return res, rey
+    if n <= 128:
+        y = ys[lo - row0:lo - row0 + n]
+        b = a[lo:lo + n]
+        r0, r1, r2, r3 = b[0], b[1], b[2], b[3]
+        r4, r5, r6, r7 = b[4], b[5], b[6], b[7]
+        q0, q1, q2, q3 = b[0] * y[0], b[1] * y[1], b[2] * y[2], b[3] * y[3]
+        q4, q5, q6, q7 = b[4] * y[4], b[5] * y[5], b[6] * y[6], b[7] * y[7]
+        i = 8
+        m = n - n % 8
+        while i < m:
+            v0, v1, v2, v3 = b[i], b[i + 1], b[i + 2], b[i + 3]
+            v4, v5, v6, v7 = b[i + 4], b[i + 5], b[i + 6], b[i + 7]
+            r0 += v0
+            r1 += v1
+            r2 += v2
+            r3 += v3
+            r4 += v4
+            r5 += v5
+            r6 += v6
+            r7 += v7
+            q0 += v0 * y[i]
+            q1 += v1 * y[i + 1]
+            q2 += v2 * y[i + 2]
+            q3 += v3 * y[i + 3]
+            q4 += v4 * y[i + 4]
+            q5 += v5 * y[i + 5]
+            q6 += v6 * y[i + 6]
+            q7 += v7 * y[i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        rey = ((q0 + q1) + (q2 + q3)) + ((q4 + q5) + (q6 + q7))
+        while i < n:
+            res += b[i]
+            rey += b[i] * y[i]
+            i += 1
+        return res, rey
+    n2 = n // 2
+    n2 -= n2 % 8
+    m0, y0 = _pairwise2(a, lo, n2, ys, row0)
+    m1, y1 = _pairwise2(a, lo + n2, n - n2, ys, row0)
+    return m0 + m1, y0 + y1
+
+
+@njit(cache=True, nogil=True)
+def _pair_bounds(x: np.ndarray, inv_h: float, t0: float, pi: np.ndarray, pj: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pair (i < j) of :func:`controllers.coverage.column_runs`: the bisector's row index
+    ``c0 - c1 x`` (times sign(dy), with the half-row offset), and ``(dx, rhs_c)`` of a level
+    pair, as ``flags`` 1: i below j, 2: level (then ``c0, c1 = rhs_c, dx``)."""
     npair = pi.shape[0]
-    bound = np.empty((npair, nx))
-    up = np.empty(npair, dtype=np.bool_)
+    c0, c1 = np.empty(npair), np.empty(npair)
+    flags = np.empty(npair, dtype=np.int64)
     for q in range(npair):
         i, j = pi[q], pj[q]
         dx, dy = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1]
         rhs_c = 0.5 * ((x[j, 0] * x[j, 0] + x[j, 1] * x[j, 1])
                        - (x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1]))
-        level = abs(dy) < 1e-12
+        if abs(dy) < 1e-12:
+            c0[q], c1[q], flags[q] = rhs_c, dx, 2
+            continue
         upq = dy > 0
         sg = 1.0 if upq else -1.0
-        inv = sg * inv_h / (1.0 if level else dy)
-        c0 = rhs_c * inv + sg * t0
-        c1 = dx * inv
-        for c in range(nx):
-            if level:  # i keeps the whole column iff dx x <= rhs_c (rounded to 1e-9)
-                v = np.rint((dx * xs[c] - rhs_c) * 1e9) / 1e9
-                bound[q, c] = float(ny) if v <= 0.0 else 0.0
-            else:
-                t = np.rint((c0 - c1 * xs[c]) * 1e9) / 1e9
-                t = np.floor(t) * sg + (1.0 if upq else 0.0)
-                bound[q, c] = min(max(t, 0.0), float(ny))
-        up[q] = upq or level
+        inv = sg * inv_h / dy
+        c0[q] = rhs_c * inv + sg * t0
+        c1[q] = dx * inv
+        flags[q] = 1 if upq else 0
+    return c0, c1, flags
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _bound(c0: float, c1: float, flag: int, xc: float, ny: int) -> float:
+    """A pair's bound on the rows of the column at ``xc`` (:func:`_pair_bounds`)."""
+    if flag == 2:  # level: i keeps the whole column iff dx x <= rhs_c (rounded to 1e-9)
+        v = np.rint((c1 * xc - c0) * 1e9) / 1e9
+        return float(ny) if v <= 0.0 else 0.0
+    t = np.rint((c0 - c1 * xc) * 1e9) / 1e9
+    if flag == 1:
+        t = np.floor(t) * 1.0 + 1.0
+    else:
+        t = np.floor(t) * -1.0 + 0.0
+    return min(max(t, 0.0), float(ny))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _column(c0: np.ndarray, c1: np.ndarray, flags: np.ndarray, xc: float, ny: int,
+            pair_of: np.ndarray, first: np.ndarray, bound: np.ndarray, lo: np.ndarray,
+            hi: np.ndarray) -> None:
+    """Defender i's rows ``[lo[i], hi[i])`` of the column at ``xc``."""
+    n = lo.shape[0]
+    for q in range(c0.shape[0]):
+        bound[q] = _bound(c0[q], c1[q], flags[q], xc, ny)
     for i in range(n):
-        for c in range(nx):
-            a, b = 0.0, float(ny)
-            for k in range(n - 1):
-                q = pair_of[i, k]
-                if first[i, k] != up[q]:  # the bound from the other defender is i's lower one
-                    a = max(a, bound[q, c])
-                else:
-                    b = min(b, bound[q, c])
-            lo[i, c] = int(a)
-            hi[i, c] = int(max(a, b))
+        a, b = 0.0, float(ny)
+        for k in range(n - 1):
+            q = pair_of[i, k]
+            if first[i, k] != (flags[q] != 0):  # the bound from the other one is i's lower one
+                a = max(a, bound[q])
+            else:
+                b = min(b, bound[q])
+        lo[i] = int(a)
+        hi[i] = int(max(a, b))
+
+
+@njit(cache=True, nogil=True)
+def column_runs(x: np.ndarray, xs: np.ndarray, ny: int, inv_h: float, t0: float,
+                pi: np.ndarray, pj: np.ndarray, pair_of: np.ndarray, first: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`controllers.coverage.column_runs` for n ≥ 2 defenders (the same operations in the
+    same order), as (n, nx) arrays; :func:`cell_sums` forms them a column at a time."""
+    n, nx = x.shape[0], xs.shape[0]
+    c0, c1, flags = _pair_bounds(x, inv_h, t0, pi, pj)
+    lo, hi = np.empty((n, nx), dtype=np.intp), np.empty((n, nx), dtype=np.intp)
+    bound = np.empty(pi.shape[0])
+    lo_c, hi_c = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.intp)
+    for c in range(nx):
+        _column(c0, c1, flags, xs[c], ny, pair_of, first, bound, lo_c, hi_c)
+        lo[:, c] = lo_c
+        hi[:, c] = hi_c
     return lo, hi
 
 
 @njit(cache=True, nogil=True)
-def cells(flat: np.ndarray, lo: np.ndarray, hi: np.ndarray, xs: np.ndarray, ys32: np.ndarray,
-          ny: int) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
-    """The cells' mass and moments from their column runs, summed as
-    :func:`controllers.coverage.cell_mass_centroid_unchecked` sums them: ``(ok, mass, mx,
-    my)``; ok False when the runs do not tile the grid (then the caller's rule decides)."""
-    n, nx = lo.shape
-    nk = 0
-    for i in range(n):
-        for c in range(nx):
-            nk += hi[i, c] > lo[i, c]
-    key = np.empty(nk, dtype=np.int64)
-    ends = np.empty(nk, dtype=np.int64)
-    k = 0
-    for c in range(nx):  # n × (the run's first cell, column-major) + its owner, as numpy's
-        for i in range(n):
-            if hi[i, c] > lo[i, c]:
-                key[k] = (lo[i, c] + c * ny) * n + i
-                ends[k] = hi[i, c] + c * ny
-                k += 1
-    key.sort()
-    ends.sort()
+def cell_sums(x: np.ndarray, flat: np.ndarray, xs: np.ndarray, ys32: np.ndarray, ny: int,
+              inv_h: float, t0: float, pi: np.ndarray, pj: np.ndarray, pair_of: np.ndarray,
+              first: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
+    """The cells' mass and moments as
+    :func:`controllers.coverage.cell_mass_centroid_unchecked` sums them, from the column runs
+    formed one column at a time: ``(ok, mass, mx, my)``; ok False when the runs do not tile
+    the grid (then the caller's rule decides).
+
+    numpy sorts all runs by (first cell, owner) and all their ends, and checks that the sorted
+    starts and ends interleave. A run's start and end lie within its column, so both sorted
+    lists are the columns' own sorted lists one after the other: sorting each column's few runs
+    and checking as they come is the same order and the same check."""
+    n, nx = x.shape[0], xs.shape[0]
+    c0, c1, flags = _pair_bounds(x, inv_h, t0, pi, pj)
+    bound = np.empty(pi.shape[0])
+    lo, hi = np.empty(n, dtype=np.intp), np.empty(n, dtype=np.intp)
+    key, ends = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
     mass, mx, my = np.zeros(n), np.zeros(n), np.zeros(n)
-    if nk == 0 or key[0] // n != 0 or ends[nk - 1] != flat.shape[0]:
-        return False, mass, mx, my
-    for r in range(1, nk):
-        if key[r] // n != ends[r - 1]:
-            return False, mass, mx, my
-    for r in range(nk):  # numpy.add.reduceat: the run's first cell plus the pairwise rest
-        s = key[r] // n
-        e = key[r + 1] // n if r + 1 < nk else flat.shape[0]
-        owner = key[r] - s * n
-        row0 = (s // ny) * ny  # (a run lies in one column)
-        m_run = np.float64(flat[s] + _pairwise(flat, s + 1, e - s - 1))
-        y_run = np.float64(flat[s] * ys32[s - row0]
-                           + _pairwise_y(flat, s + 1, e - s - 1, ys32, row0))
-        mass[owner] += m_run
-        mx[owner] += m_run * xs[s // ny]
-        my[owner] += y_run
-    return True, mass, mx, my
+    expect = 0  # the next run's first cell
+    for c in range(nx):
+        _column(c0, c1, flags, xs[c], ny, pair_of, first, bound, lo, hi)
+        row0 = c * ny
+        m = 0
+        for i in range(n):  # insertion sorts of the column's keys n (first cell) + owner, ends
+            if hi[i] > lo[i]:
+                kv, ev = (lo[i] + row0) * n + i, hi[i] + row0
+                r = m
+                while r > 0 and key[r - 1] > kv:
+                    key[r] = key[r - 1]
+                    r -= 1
+                key[r] = kv
+                r = m
+                while r > 0 and ends[r - 1] > ev:
+                    ends[r] = ends[r - 1]
+                    r -= 1
+                ends[r] = ev
+                m += 1
+        for r in range(m):
+            s = key[r] // n
+            if s != expect:
+                return False, mass, mx, my
+            expect = ends[r]
+            owner = key[r] - s * n
+            # numpy.add.reduceat: the run's first cell plus the pairwise sum of the rest
+            sm, sy = _pairwise2(flat, s + 1, expect - s - 1, ys32, row0)
+            m_run = np.float64(flat[s] + sm)
+            y_run = np.float64(flat[s] * ys32[s - row0] + sy)
+            mass[owner] += m_run
+            mx[owner] += m_run * xs[c]
+            my[owner] += y_run
+    return expect == flat.shape[0], mass, mx, my
 
 
 def cell_mass_centroid(lay: Any, phi: np.ndarray, x: np.ndarray
@@ -201,6 +299,6 @@ def cell_mass_centroid(lay: Any, phi: np.ndarray, x: np.ndarray
 
     pre = cv._columns(lay)
     pi, pj, pair_of, first, _ = cv._pairs(len(x))
-    lo, hi = column_runs(x, pre.xs, lay.ny, pre.inv_h, pre.t0, pi, pj, pair_of, first)
-    ok, mass, mx, my = cells(phi.T.reshape(-1), lo, hi, pre.xs, pre.ys32, lay.ny)
+    ok, mass, mx, my = cell_sums(x, phi.T.reshape(-1), pre.xs, pre.ys32, lay.ny, pre.inv_h,
+                                 pre.t0, pi, pj, pair_of, first)
     return cv._finish(lay, x, mass, mx, my) if ok else None
