@@ -80,20 +80,20 @@ def _pairs(n: int) -> tuple[np.ndarray, ...]:
     return got
 
 
-def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows ``[a[i, c], b[i, c])`` of grid column c owned by defender i (eq. 2), (n, nx) each.
+def bisector_rows(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where each pair's bisector crosses each column, before rounding (n >= 2): ``raw``
+    (npair, nx) float64, for the pair ``(pi, pj)`` of :func:`_pairs` in row q, the row index
+    ``sg t`` (below) and, for a level pair, ``dx x - rhs_c``; ``up`` and ``level`` (npair,)."""
+    raw = np.empty((len(x) * (len(x) - 1) // 2, lay.nx))
+    up, level = _bisector_rows(lay, x, raw)
+    return raw, up, level
 
-    Ties go to the lowest index (cell centres within 1e-9 rows of a bisector count as on it).
-    Defenders whose y differ by less than 1e-12 m count as level. The runs of a column partition
-    it except, conceivably, where rounding splits a three-way tie near the snapping threshold;
-    :func:`cell_mass_centroid` checks and then falls back to the cell-by-cell rule.
-    """
+
+def _bisector_rows(lay: GridLayout, x: np.ndarray, out: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
     pre = _columns(lay)
-    n, ny, xs = len(x), lay.ny, pre.xs
-    if n == 1:
-        return np.zeros((1, lay.nx), dtype=np.intp), np.full((1, lay.nx), ny, dtype=np.intp)
-    pi, pj, pair_of, first, diff = _pairs(n)
-    npair = len(pi)
+    xs = pre.xs
+    pi, pj, _, _, diff = _pairs(len(x))
     d = diff @ x
     dx, dy = d[:, 0], d[:, 1]
     s = np.einsum("ij,ij->i", x, x)
@@ -107,12 +107,28 @@ def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     up = dy > 0
     sg = np.where(up, 1.0, -1.0)
     inv = sg * pre.inv_h / np.where(level, 1.0, dy)
+    np.subtract((rhs_c * inv + sg * pre.t0)[:, None], (dx * inv)[:, None] * xs, out=out)
+    if level.any():  # constraint independent of y: i keeps the whole column iff dx x <= rhs_c
+        out[level] = dx[level][:, None] * xs - rhs_c[level][:, None]
+    return up, level
+
+
+def column_bounds(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs' bounds on the rows of each column, for :func:`column_runs` (n >= 2):
+    ``ext`` (npair + 2, nx) float64, the bound of pair ``(pi, pj)`` of :func:`_pairs` in row q
+    and the column's ends 0 and ny in the last two rows; ``up`` (npair,), whether the bound is
+    an upper one for the pair's smaller index (its lower defender, or a level pair)."""
+    n, ny = len(x), lay.ny
+    npair = n * (n - 1) // 2
     # rows 0..npair-1: the pairs' bounds; the last two rows: the column's ends 0 and ny
     ext = np.empty((npair + 2, lay.nx))
     ext[npair] = 0.0
     ext[npair + 1] = ny
     bound = ext[:npair]
-    np.subtract((rhs_c * inv + sg * pre.t0)[:, None], (dx * inv)[:, None] * xs, out=bound)
+    up, level = _bisector_rows(lay, x, bound)
+    sg = np.where(up, 1.0, -1.0)
+    any_level = level.any()
+    raw_level = bound[level] if any_level else None
     # snap to 1e-9 rows (np.round(bound, 9), spelled out in place): a cell centre on a bisector
     # (a tie) is then seen exactly by every pair, also where three bisectors meet, so the
     # tie-break stays consistent
@@ -124,11 +140,26 @@ def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     bound += up.astype(np.float64)[:, None]
     np.maximum(bound, 0.0, out=bound)
     np.minimum(bound, float(ny), out=bound)
-    if level.any():
-        # constraint independent of y: i keeps the whole column iff dx x <= rhs_c
-        keep_i = np.round(dx[level][:, None] * xs - rhs_c[level][:, None], 9) <= 0.0
-        bound[level] = np.where(keep_i, float(ny), 0.0)
+    if raw_level is not None:  # a level pair: i keeps the whole column or none of it
+        bound[level] = np.where(np.round(raw_level, 9) <= 0.0, float(ny), 0.0)
         up = up | level  # level pairs act like "i below j" with that bound
+    return ext, up
+
+
+def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``[a[i, c], b[i, c])`` of grid column c owned by defender i (eq. 2), (n, nx) each.
+
+    Ties go to the lowest index (cell centres within 1e-9 rows of a bisector count as on it).
+    Defenders whose y differ by less than 1e-12 m count as level. The runs of a column partition
+    it except, conceivably, where rounding splits a three-way tie near the snapping threshold;
+    :func:`cell_mass_centroid` checks and then falls back to the cell-by-cell rule.
+    """
+    n, ny = len(x), lay.ny
+    if n == 1:
+        return np.zeros((1, lay.nx), dtype=np.intp), np.full((1, lay.nx), ny, dtype=np.intp)
+    _, _, pair_of, first, _ = _pairs(n)
+    npair = n * (n - 1) // 2
+    ext, up = column_bounds(lay, x)
     # the bound is an upper one for the lower defender of the pair, a lower one for the other
     lower_side = first != up[pair_of]  # (n, n-1): the bound from j is i's lower bound
     # (n-1, n, nx) gathers reduced over their leading axis: one elementwise max / min

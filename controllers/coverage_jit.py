@@ -186,12 +186,18 @@ def _pair_bounds(x: np.ndarray, inv_h: float, t0: float, pi: np.ndarray, pj: np.
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _raw(c0: float, c1: float, flag: int, xc: float) -> float:
+    """:func:`controllers.coverage.bisector_rows` of a pair at the column ``xc``."""
+    return c1 * xc - c0 if flag == 2 else c0 - c1 * xc
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _bound(c0: float, c1: float, flag: int, xc: float, ny: int) -> float:
     """A pair's bound on the rows of the column at ``xc`` (:func:`_pair_bounds`)."""
     if flag == 2:  # level: i keeps the whole column iff dx x <= rhs_c (rounded to 1e-9)
-        v = np.rint((c1 * xc - c0) * 1e9) / 1e9
+        v = np.rint(_raw(c0, c1, flag, xc) * 1e9) / 1e9
         return float(ny) if v <= 0.0 else 0.0
-    t = np.rint((c0 - c1 * xc) * 1e9) / 1e9
+    t = np.rint(_raw(c0, c1, flag, xc) * 1e9) / 1e9
     if flag == 1:
         t = np.floor(t) * 1.0 + 1.0
     else:
@@ -235,6 +241,18 @@ def column_runs(x: np.ndarray, xs: np.ndarray, ny: int, inv_h: float, t0: float,
         lo[:, c] = lo_c
         hi[:, c] = hi_c
     return lo, hi
+
+
+@njit(cache=True, nogil=True)
+def bisector_rows(x: np.ndarray, xs: np.ndarray, inv_h: float, t0: float, pi: np.ndarray,
+                  pj: np.ndarray) -> np.ndarray:
+    """:func:`controllers.coverage.bisector_rows`' ``raw`` (npair, nx), the same bits."""
+    c0, c1, flags = _pair_bounds(x, inv_h, t0, pi, pj)
+    raw = np.empty((pi.shape[0], xs.shape[0]))
+    for q in range(pi.shape[0]):
+        for c in range(xs.shape[0]):
+            raw[q, c] = _raw(c0[q], c1[q], flags[q], xs[c])
+    return raw
 
 
 @njit(cache=True, nogil=True)
