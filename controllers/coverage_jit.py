@@ -255,6 +255,48 @@ def bisector_rows(x: np.ndarray, xs: np.ndarray, inv_h: float, t0: float, pi: np
     return raw
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _column_sums(flat: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: int, ny: int,
+                 xc: float, ys32: np.ndarray, key: np.ndarray, ends: np.ndarray, expect: int,
+                 mass: np.ndarray, mx: np.ndarray, my: np.ndarray) -> int:
+    """Adds column c's runs ``[lo[i], hi[i])`` into the cell sums as numpy adds them and
+    returns the first cell the next run must start at; -1 when the runs do not tile.
+
+    numpy sorts all runs by (first cell, owner) and all their ends, and checks that the sorted
+    starts and ends interleave. A run's start and end lie within its column, so both sorted
+    lists are the columns' own sorted lists one after the other: sorting each column's few runs
+    and checking them as they come is the same order and the same check."""
+    n, row0 = lo.shape[0], c * ny
+    m = 0
+    for i in range(n):  # insertion sorts of the keys n (first cell) + owner, and of the ends
+        if hi[i] > lo[i]:
+            kv, ev = (lo[i] + row0) * n + i, hi[i] + row0
+            r = m
+            while r > 0 and key[r - 1] > kv:
+                key[r] = key[r - 1]
+                r -= 1
+            key[r] = kv
+            r = m
+            while r > 0 and ends[r - 1] > ev:
+                ends[r] = ends[r - 1]
+                r -= 1
+            ends[r] = ev
+            m += 1
+    for r in range(m):
+        s = key[r] // n
+        if s != expect:
+            return -1
+        expect = ends[r]
+        owner = key[r] - s * n
+        # numpy.add.reduceat: the run's first cell plus the pairwise sum of the rest
+        sm, sy = _pairwise2(flat, s + 1, expect - s - 1, ys32, row0)
+        m_run = np.float64(flat[s] + sm)
+        mass[owner] += m_run
+        mx[owner] += m_run * xc
+        my[owner] += np.float64(flat[s] * ys32[s - row0] + sy)
+    return expect
+
+
 @njit(cache=True, nogil=True)
 def cell_sums(x: np.ndarray, flat: np.ndarray, xs: np.ndarray, ys32: np.ndarray, ny: int,
               inv_h: float, t0: float, pi: np.ndarray, pj: np.ndarray, pair_of: np.ndarray,
@@ -262,12 +304,7 @@ def cell_sums(x: np.ndarray, flat: np.ndarray, xs: np.ndarray, ys32: np.ndarray,
     """The cells' mass and moments as
     :func:`controllers.coverage.cell_mass_centroid_unchecked` sums them, from the column runs
     formed one column at a time: ``(ok, mass, mx, my)``; ok False when the runs do not tile
-    the grid (then the caller's rule decides).
-
-    numpy sorts all runs by (first cell, owner) and all their ends, and checks that the sorted
-    starts and ends interleave. A run's start and end lie within its column, so both sorted
-    lists are the columns' own sorted lists one after the other: sorting each column's few runs
-    and checking as they come is the same order and the same check."""
+    the grid (then the caller's rule decides)."""
     n, nx = x.shape[0], xs.shape[0]
     c0, c1, flags = _pair_bounds(x, inv_h, t0, pi, pj)
     bound = np.empty(pi.shape[0])
@@ -277,35 +314,25 @@ def cell_sums(x: np.ndarray, flat: np.ndarray, xs: np.ndarray, ys32: np.ndarray,
     expect = 0  # the next run's first cell
     for c in range(nx):
         _column(c0, c1, flags, xs[c], ny, pair_of, first, bound, lo, hi)
-        row0 = c * ny
-        m = 0
-        for i in range(n):  # insertion sorts of the column's keys n (first cell) + owner, ends
-            if hi[i] > lo[i]:
-                kv, ev = (lo[i] + row0) * n + i, hi[i] + row0
-                r = m
-                while r > 0 and key[r - 1] > kv:
-                    key[r] = key[r - 1]
-                    r -= 1
-                key[r] = kv
-                r = m
-                while r > 0 and ends[r - 1] > ev:
-                    ends[r] = ends[r - 1]
-                    r -= 1
-                ends[r] = ev
-                m += 1
-        for r in range(m):
-            s = key[r] // n
-            if s != expect:
-                return False, mass, mx, my
-            expect = ends[r]
-            owner = key[r] - s * n
-            # numpy.add.reduceat: the run's first cell plus the pairwise sum of the rest
-            sm, sy = _pairwise2(flat, s + 1, expect - s - 1, ys32, row0)
-            m_run = np.float64(flat[s] + sm)
-            y_run = np.float64(flat[s] * ys32[s - row0] + sy)
-            mass[owner] += m_run
-            mx[owner] += m_run * xs[c]
-            my[owner] += y_run
+        expect = _column_sums(flat, lo, hi, c, ny, xs[c], ys32, key, ends, expect, mass, mx, my)
+        if expect < 0:
+            break
+    return expect == flat.shape[0], mass, mx, my
+
+
+@njit(cache=True, nogil=True)
+def run_sums(flat: np.ndarray, lo: np.ndarray, hi: np.ndarray, xs: np.ndarray,
+             ys32: np.ndarray, ny: int) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`cell_sums` of given (n, nx) runs (the tests hand it runs that do not tile)."""
+    n, nx = lo.shape
+    key, ends = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+    mass, mx, my = np.zeros(n), np.zeros(n), np.zeros(n)
+    expect = 0
+    for c in range(nx):
+        expect = _column_sums(flat, lo[:, c], hi[:, c], c, ny, xs[c], ys32, key, ends, expect,
+                              mass, mx, my)
+        if expect < 0:
+            break
     return expect == flat.shape[0], mass, mx, my
 
 

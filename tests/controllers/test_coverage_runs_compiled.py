@@ -35,16 +35,20 @@ def _real_data():
     return mod
 
 
-def numpy_sums(phi: np.ndarray, x: np.ndarray, lay: GridLayout = LAY):
-    """numpy's ok flag and cell sums (mass, mx, my), as cell_mass_centroid_unchecked forms them."""
+def numpy_sums(phi: np.ndarray, x: np.ndarray, lay: GridLayout = LAY, runs=None):
+    """numpy's ok flag and cell sums (mass, mx, my), as cell_mass_centroid_unchecked forms them
+    (of the given (lo, hi) ``runs``, else of the defenders' own)."""
     pre = coverage._columns(lay)
     n, ny, flat = len(x), lay.ny, phi.T.reshape(-1)
-    lo, hi = coverage.column_runs(lay, x)
+    lo, hi = coverage.column_runs(lay, x) if runs is None else runs
     keep = hi > lo
     key = np.sort(((lo + pre.col_start) * n + np.arange(n)[:, None])[keep])
     ends = np.sort((hi + pre.col_start)[keep])
     starts = key // n
-    ok = bool(starts[0] == 0 and ends[-1] == flat.size and (starts[1:] == ends[:-1]).all())
+    ok = bool(len(starts) and starts[0] == 0 and ends[-1] == flat.size
+              and (starts[1:] == ends[:-1]).all())
+    if not ok:
+        return ok, None, None, None
     owner = key - starts * n
     m_run = np.add.reduceat(flat, starts).astype(np.float64)
     my_run = np.add.reduceat((flat.reshape(lay.nx, ny) * pre.ys32).reshape(-1), starts)
@@ -227,3 +231,39 @@ def test_bisector_rows_hypothesis(frame):
 def test_bisector_rows_real(monkeypatch):
     for _, x, lay in recorded_frames(monkeypatch, "finland", 2.0, every=3):
         check_rows(x, lay)
+
+
+def _broken_runs(kind: str, n: int = 3):
+    """Runs of three defenders that tile every column but one, broken in the way ``kind``."""
+    x = np.array(DEGENERATE["level pair"])
+    lo, hi = (r.copy() for r in coverage.column_runs(LAY, x))
+    c = 150
+    owner = int(np.argmax(hi[:, c] - lo[:, c]))
+    if kind == "gap":  # a row of column c owned by none
+        hi[owner, c] -= 1
+    elif kind == "overlap":  # a row of column c owned twice
+        other = (owner + 1) % n
+        lo[other, c], hi[other, c] = lo[owner, c], lo[owner, c] + 1
+    elif kind == "first column short":  # the grid's very first cell owned by none
+        c, owner = 0, int(np.argmin(lo[:, 0]))
+        lo[owner, 0] += 1
+    elif kind == "last column short":
+        owner = int(np.argmax(hi[:, -1]))
+        hi[owner, -1] -= 1
+    elif kind == "none in a column":
+        lo[:, c] = hi[:, c] = 0
+    return x, (lo, hi)
+
+
+@pytest.mark.parametrize("kind", ["intact", "gap", "overlap", "first column short",
+                                  "last column short", "none in a column"])
+def test_runs_that_do_not_tile_are_refused_as_numpy_refuses_them(kind):
+    phi = a_phi(5)
+    x, (lo, hi) = _broken_runs(kind)
+    pre = coverage._columns(LAY)
+    ok, mass, mx, my = coverage_jit.run_sums(phi.T.reshape(-1), lo, hi, pre.xs, pre.ys32, LAY.ny)
+    ref = numpy_sums(phi, x, runs=(lo, hi))
+    assert ok == ref[0] == (kind == "intact")
+    if ok:
+        for got, want in zip((mass, mx, my), ref[1:], strict=True):
+            assert got.tobytes() == want.tobytes()
