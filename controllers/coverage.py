@@ -195,6 +195,39 @@ def cell_mass_centroid(
     return cell_mass_centroid_unchecked(lay, phi, x)
 
 
+IMPORT_MIN_FRAMES = 4500
+"""Runs of at least this many frames import numba for the compiled cell sums
+(:func:`prepare_for_run`); shorter ones use them only where numba is loaded already.
+
+Measured (whole processes of the long power play, ``bdc-2022-02-12-switzerland-at-roc-p3-pp3``,
+``--no-video --no-metrics``, best of 5 interleaved, load ~1.5 on 2 cores): numba preloaded against
+not, +0.42 s at 601 frames (``--duration 20``), +0.30 s at 1801 (``--duration 60``), -0.10 s at
+all 5284 frames. So numba costs ~0.49 s once (its import ~0.27 s; its first call ~0.2 s more,
+most of it ``scipy.linalg``, which numba imports to look for BLAS) and the compiled sums save
+~0.11 ms a frame (~100 µs against numpy's ~155 µs a step in the controller benchmark): break-even
+at ~4400 frames (2.4 minutes of play at 30 fps). Above the threshold a run gains ~0.1 s per 1000
+frames; below it, the numpy path stays the cheaper one."""
+
+
+def prepare_for_run(frames: int | None) -> bool:
+    """Where a run of ``frames`` frames (None: unknown) of the paper step is long enough
+    (:data:`IMPORT_MIN_FRAMES`), import numba so :func:`cell_mass_centroid_unchecked` runs
+    compiled; warns (logging) when the kernel is not in numba's cache yet. Returns whether the
+    compiled path is on. Changes no number: both paths give the same bits."""
+    if "numba" not in sys.modules and (frames is None or frames < IMPORT_MIN_FRAMES):
+        return False
+    try:
+        import numba  # noqa: F401  (coverage_jit.active() asks whether it is loaded)
+
+        from controllers import coverage_jit
+    except ImportError:  # pragma: no cover - numba is a dependency; a broken install runs numpy
+        return False
+    if not coverage_jit.active():
+        return False
+    coverage_jit.warn_if_compiling()
+    return True
+
+
 def cell_mass_centroid_unchecked(
     lay: GridLayout, phi: np.ndarray, x: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -1,9 +1,10 @@
 """Eqs. 6-7 (cell mass and centroid) compiled with numba, bit for bit
 :func:`controllers.coverage.cell_mass_centroid_unchecked`.
 
-The coverage step's cell sums are two passes of float32 sums over the 300 × 300 grid (the mass
-and the y moment of every column run of every cell) and the runs themselves
-(:func:`controllers.coverage.column_runs`). Compiled, they run without temporary arrays; the
+The coverage step's cell sums are two float32 sums over the 300 × 300 grid (the mass and the y
+moment of every column run of every cell) and the runs themselves
+(:func:`controllers.coverage.column_runs`). Compiled (:func:`cell_sums`, one call a frame), the
+runs are formed a column at a time and both sums taken in one pass, without temporary arrays; the
 arithmetic is exactly numpy's: the runs' float64 formulas in the same order, the run sums as
 ``numpy.add.reduceat`` computes them (the run's first cell plus numpy's pairwise sum of the rest:
 8 float32 accumulators over blocks of at most 128 cells, halves rounded down to a multiple of 8
@@ -12,12 +13,17 @@ above that), the y moment's float32 products formed as numpy forms them, and the
 trace are the same bits with and without it (the tests compare them on random and degenerate
 frames, and the finland trace with it forced on against the saved one).
 
-It is used only where numba is loaded already (:func:`active`: the safety QP's kernels import
-it), so a run of the paper's defence alone pays neither numba's import nor a compile.
+It is used where numba is loaded already (:func:`active`: the safety QP's kernels import it) and
+in runs long enough to repay numba's import (:func:`controllers.coverage.prepare_for_run`, whose
+threshold :data:`controllers.coverage.IMPORT_MIN_FRAMES` says what was measured); a short run of
+the paper's defence alone pays neither numba's import nor a compile. The kernels are cached on
+disk (numba's ``cache=True``, ``NUMBA_CACHE_DIR`` if set); a process about to compile them warns
+(:func:`warn_if_compiling`).
 """
 
 from __future__ import annotations
 
+import logging
 import sys
 from typing import Any
 
@@ -336,11 +342,38 @@ def run_sums(flat: np.ndarray, lo: np.ndarray, hi: np.ndarray, xs: np.ndarray,
     return expect == flat.shape[0], mass, mx, my
 
 
+def cached() -> bool:
+    """Whether :func:`cell_sums` is in numba's on-disk cache for this source (``cache=True``,
+    beside this module or under ``NUMBA_CACHE_DIR``), so a process loads it instead of
+    compiling it (~2-3 s)."""
+    try:  # numba's own cache index, keyed by the source file's stamp
+        return bool(cell_sums._cache._cache_file._load_index())
+    except Exception:  # another numba layout: assume cached rather than warn wrongly
+        return True
+
+
+_warned = False
+
+
+def warn_if_compiling() -> None:
+    """Warns (logging, once a process) when :func:`cell_sums` is about to be compiled."""
+    global _warned
+    if not _warned:
+        _warned = True
+        if not cached():
+            logging.getLogger(__name__).warning(
+                "compiling the coverage step's cell sums with numba: once per installation, "
+                "~3 s; later runs load them from the cache")
+
+
 def cell_mass_centroid(lay: Any, phi: np.ndarray, x: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray] | None:
     """:func:`controllers.coverage.cell_mass_centroid_unchecked` compiled, for float32 ``phi``
     and n ≥ 2 defenders; None when the runs do not tile the grid (the caller decides)."""
     from controllers import coverage as cv
+
+    if not _warned:
+        warn_if_compiling()
 
     pre = cv._columns(lay)
     pi, pj, pair_of, first, _ = cv._pairs(len(x))

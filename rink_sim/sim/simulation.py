@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from controllers.command import Command, State
+from controllers.coverage import prepare_for_run
 from controllers.params import Params
 from rink_sim.errors import ConfigError, SceneError, SimulationError
 from rink_sim.sim.defence import Defence, PaperDefence
@@ -102,6 +103,8 @@ class Simulation:
         rink = scene.rink
         self.defence: Defence = (defence if defence is not None
                                  else PaperDefence(rink, self.params))
+        if _runs_the_paper_step(self.defence):  # numba's import pays in long runs only
+            prepare_for_run(self.n_frames)
         self.defender_ids = defender_ids(scene.n_defenders)
         self.stats = RunStats()
         self.observer = observer
@@ -213,6 +216,17 @@ class Simulation:
         s.passcut_frames += int(np.count_nonzero(cmd.target >= 0))
         s.clamp_overrides += int(np.count_nonzero(cmd.clamp_overrode))
         s.qp_failures += int(np.count_nonzero(cmd.qp_failed))
+
+
+def _runs_the_paper_step(defence: object) -> bool:
+    """Whether ``defence`` is, or wraps (``.inner``), the paper's defence."""
+    for _ in range(8):
+        if isinstance(defence, PaperDefence):
+            return True
+        defence = getattr(defence, "inner", None)
+        if defence is None:
+            break
+    return False
 
 
 def puck_velocities(puck: np.ndarray, fps: float) -> np.ndarray:

@@ -267,3 +267,51 @@ def test_runs_that_do_not_tile_are_refused_as_numpy_refuses_them(kind):
     if ok:
         for got, want in zip((mass, mx, my), ref[1:], strict=True):
             assert got.tobytes() == want.tobytes()
+
+
+def test_long_runs_of_the_paper_step_import_numba_short_ones_do_not():
+    """In a fresh process: a run shorter than IMPORT_MIN_FRAMES leaves numba unloaded, a longer
+    one of the paper's defence (alone or behind the QP) loads it, one of another defence not."""
+    import os
+    import subprocess
+    import sys
+
+    script = """
+import sys
+from controllers import coverage
+from controllers.params import Params
+from rink_sim.defences import make_defence
+from rink_sim.sim.scene import load_scene
+from rink_sim.sim.simulation import Simulation
+scene = load_scene("finland")
+out = []
+Simulation(scene)
+out.append("numba" in sys.modules)
+coverage.IMPORT_MIN_FRAMES = scene.n_frames
+Simulation(scene, defence=make_defence("static", scene, Params()))
+out.append("numba" in sys.modules)
+Simulation(scene, duration=1.0)
+out.append("numba" in sys.modules)
+Simulation(scene)
+out.append("numba" in sys.modules and coverage.prepare_for_run(None))
+print(out)
+"""
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+    got = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env,
+                         timeout=120)
+    assert got.returncode == 0, got.stderr
+    assert got.stdout.split("\n")[-2] == "[False, False, False, True]"
+
+
+def test_a_first_compile_warns(monkeypatch, caplog):
+    monkeypatch.setattr(coverage_jit, "_warned", False)
+    monkeypatch.setattr(coverage_jit, "cached", lambda: False)
+    with caplog.at_level("WARNING"):
+        coverage_jit.warn_if_compiling()
+        coverage_jit.warn_if_compiling()
+    assert [r.getMessage().startswith("compiling the coverage step") for r in caplog.records] \
+        == [True]
+    monkeypatch.setattr(coverage_jit, "_warned", False)
+    monkeypatch.undo()
+    coverage.cell_mass_centroid_unchecked(LAY, a_phi(1), np.array(DEGENERATE["two"]))
+    assert coverage_jit.cached()  # compiled in this suite (or loaded): now in the cache
