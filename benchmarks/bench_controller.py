@@ -7,7 +7,9 @@ implementations run in the same process, interleaved in rounds, and each step is
 difference [m]. Targets (issue 2): >= 25x faster, centroids within 1 cm, <= 0.4 ms per step.
 
 Run: ``.venv/bin/python benchmarks/bench_controller.py [--rounds 3] [--steps 2000] [--parts]
-[--safety [--baseline DIR]]`` (``--parts`` adds a per-part breakdown of the fast step;
+[--numba] [--safety [--baseline DIR]]`` (``--parts`` adds a per-part breakdown of the fast step;
+``--numba`` imports numba first, so the step's cell sums run compiled, and the parts then time
+numpy's cells beside them;
 ``--safety`` also times the step behind the safety QP, :class:`rink_sim.defences.safe.
 SafeDefence`, against the plain step in the same rounds, on the configurations above, where the
 defence's command is already safe, and on a pile-up where the QP must run, warm (the previous
@@ -85,11 +87,34 @@ def _parts_us(ctrl: Controller, state: State, steps: int) -> dict[str, float]:
         "cells": lambda _: cell_mass_centroid_unchecked(lay, phi, x),
         "(of which column runs)": lambda _: column_runs(lay, x),
     }
+    if coverage_jit_active():  # --numba: the step's cells ran compiled; numpy's beside them
+        parts["cells (compiled)"] = parts.pop("cells")
+        parts.pop("(of which column runs)")
+        parts["cells (numpy)"] = lambda _: _numpy_cells(lay, phi, x)
+        parts["(of which numpy's column runs)"] = lambda _: column_runs(lay, x)
     if pu is not None:
         din, ain = ctrl.geometry.in_house(x), ctrl.geometry.in_house(att)
         parts["pairing"] = lambda _: passcut.pair_passcut_unchecked(x, att, pu, din, ain,
                                                                     ctrl._goal, ctrl.params.d)
     return {name: 1e3 * _median_ms(fn, state, steps) for name, fn in parts.items()}
+
+
+def coverage_jit_active() -> bool:
+    if "numba" not in sys.modules:
+        return False
+    from controllers import coverage_jit
+
+    return coverage_jit.active()
+
+
+def _numpy_cells(lay, phi, x):
+    from controllers import coverage_jit
+
+    coverage_jit.USE = False
+    try:
+        return cell_mass_centroid_unchecked(lay, phi, x)
+    finally:
+        coverage_jit.USE = True
 
 
 def main() -> int:
@@ -102,14 +127,20 @@ def main() -> int:
     ap.add_argument("--baseline", metavar="DIR", default=None,
                     help="with --safety: also time the safety filter of the checkout DIR "
                     "(e.g. main's code) in the same rounds")
+    ap.add_argument("--numba", action="store_true",
+                    help="import numba first, so the paper step's cell sums run compiled (as in "
+                    "a run behind the QP or of >= controllers.coverage.IMPORT_MIN_FRAMES frames)")
     ap.add_argument("--parts", action="store_true",
                     help="also time the density, cells and pairing parts of a fast step alone")
     args = ap.parse_args()
+    if args.numba:
+        import numba  # noqa: F401
 
     fast = Controller()
     ref = ReferenceController()
     print(f"grid {fast.grid.layout.ny} x {fast.grid.layout.nx} cells of "
-          f"{fast.params.grid} m; {os.cpu_count()} CPUs; load average before: "
+          f"{fast.params.grid} m; cell sums {'compiled' if coverage_jit_active() else 'numpy'}; "
+          f"{os.cpu_count()} CPUs; load average before: "
           + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
     for name, state in CONFIGS.items():
         cmd, res = fast.command(state), ref.command(state)

@@ -204,8 +204,9 @@ Measured (whole processes of the long power play, ``bdc-2022-02-12-switzerland-a
 not, +0.42 s at 601 frames (``--duration 20``), +0.30 s at 1801 (``--duration 60``), -0.10 s at
 all 5284 frames. So numba costs ~0.49 s once (its import ~0.27 s; its first call ~0.2 s more,
 most of it ``scipy.linalg``, which numba imports to look for BLAS) and the compiled sums save
-~0.11 ms a frame (~100 µs against numpy's ~155 µs a step in the controller benchmark): break-even
-at ~4400 frames (2.4 minutes of play at 30 fps). Above the threshold a run gains ~0.1 s per 1000
+~0.11 ms a frame (``benchmarks/bench_controller.py --parts --numba``: cells 108 µs against
+numpy's 157 µs, the whole step 0.22 against 0.30 ms): break-even at ~4400 frames (2.4 minutes
+of play at 30 fps). Above the threshold a run gains ~0.1 s per 1000
 frames; below it, the numpy path stays the cheaper one."""
 
 
