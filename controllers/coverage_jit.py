@@ -44,78 +44,12 @@ def active() -> bool:
 
 
 @njit(cache=True, nogil=True)
-def _pairwise(a: np.ndarray, lo: int, n: int) -> np.float32:
-    """numpy's float32 pairwise sum of ``a[lo:lo + n]``."""
-    if n < 8:
-        res = np.float32(0.0)
-        for i in range(lo, lo + n):
-            res += a[i]
-        return res
-    if n <= 128:
-        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-        i = lo + 8
-        m = lo + n - n % 8
-        while i < m:
-            r0 += a[i]
-            r1 += a[i + 1]
-            r2 += a[i + 2]
-            r3 += a[i + 3]
-            r4 += a[i + 4]
-            r5 += a[i + 5]
-            r6 += a[i + 6]
-            r7 += a[i + 7]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < lo + n:
-            res += a[i]
-            i += 1
-        return res
-    n2 = n // 2
-    n2 -= n2 % 8
-    return _pairwise(a, lo, n2) + _pairwise(a, lo + n2, n - n2)
-
-
-@njit(cache=True, nogil=True)
-def _pairwise_y(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int) -> np.float32:
-    """:func:`_pairwise` of the float32 products ``a[k] · ys[k − row0]`` (one column's cells,
-    the products numpy forms before it sums them)."""
-    if n < 8:
-        res = np.float32(0.0)
-        for i in range(lo, lo + n):
-            res += a[i] * ys[i - row0]
-        return res
-    if n <= 128:
-        y = ys[lo - row0:lo - row0 + n]
-        r0, r1, r2, r3 = a[lo] * y[0], a[lo + 1] * y[1], a[lo + 2] * y[2], a[lo + 3] * y[3]
-        r4, r5, r6, r7 = a[lo + 4] * y[4], a[lo + 5] * y[5], a[lo + 6] * y[6], a[lo + 7] * y[7]
-        i = 8
-        m = n - n % 8
-        while i < m:
-            r0 += a[lo + i] * y[i]
-            r1 += a[lo + i + 1] * y[i + 1]
-            r2 += a[lo + i + 2] * y[i + 2]
-            r3 += a[lo + i + 3] * y[i + 3]
-            r4 += a[lo + i + 4] * y[i + 4]
-            r5 += a[lo + i + 5] * y[i + 5]
-            r6 += a[lo + i + 6] * y[i + 6]
-            r7 += a[lo + i + 7] * y[i + 7]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            res += a[lo + i] * y[i]
-            i += 1
-        return res
-    n2 = n // 2
-    n2 -= n2 % 8
-    return _pairwise_y(a, lo, n2, ys, row0) + _pairwise_y(a, lo + n2, n - n2, ys, row0)
-
-
-@njit(cache=True, nogil=True)
-def _pairwise2(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
-               ) -> tuple[np.float32, np.float32]:
-    """``(_pairwise(a, lo, n), _pairwise_y(a, lo, n, ys, row0))`` in one pass over the cells
-    (the same two sums, each in its own accumulators: the same bits)."""
+def _block2(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
+            ) -> tuple[np.float32, np.float32]:
+    """numpy's float32 pairwise sums of a block of ``n <= 128`` cells from ``a[lo]``: of the
+    cells themselves and of the products ``a[k] · ys[k − row0]`` (one column's cells, the
+    products numpy forms before it sums them), in one pass, each in its own accumulators (the
+    same bits as two separate sums)."""
     if n < 8:
         res, rey = np.float32(0.0), np.float32(0.0)
         for i in range(lo, lo + n):
@@ -158,11 +92,51 @@ def _pairwise2(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
             rey += b[i] * y[i]
             i += 1
         return res, rey
-    n2 = n // 2
-    n2 -= n2 % 8
-    m0, y0 = _pairwise2(a, lo, n2, ys, row0)
-    m1, y1 = _pairwise2(a, lo + n2, n - n2, ys, row0)
-    return m0 + m1, y0 + y1
+
+
+@njit(cache=True, nogil=True)
+def _pairwise2(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
+               ) -> tuple[np.float32, np.float32]:
+    """numpy's float32 pairwise sums of ``a[lo:lo + n]`` and of its products with ``ys``
+    (:func:`_block2`): blocks of at most 128 cells, larger runs split in two halves at ``n / 2``
+    rounded down to a multiple of 8, the left half's sum plus the right's.
+
+    numpy recurses; this walks the same tree with an explicit stack, adding each pair of halves
+    in the same order: numba's on-disk cache cannot safely reload a recursive function
+    (numba/numba#6061, a segfault on the cached load)."""
+    if n <= 128:
+        return _block2(a, lo, n, ys, row0)
+    s_lo = np.empty(64, dtype=np.int64)  # pending ranges; depth <= log2(n / 64) + 1
+    s_n = np.empty(64, dtype=np.int64)
+    s_st = np.empty(64, dtype=np.int64)  # 0: to split, 1: left half done, 2: both done
+    vm = np.empty(64, dtype=np.float32)  # finished sums, left to right
+    vy = np.empty(64, dtype=np.float32)
+    s_lo[0], s_n[0], s_st[0] = lo, n, 0
+    sp, nv = 1, 0
+    while sp > 0:
+        t = sp - 1
+        cn = s_n[t]
+        if cn <= 128:
+            vm[nv], vy[nv] = _block2(a, s_lo[t], cn, ys, row0)
+            nv += 1
+            sp -= 1
+            continue
+        n2 = cn // 2
+        n2 -= n2 % 8
+        if s_st[t] == 0:
+            s_st[t] = 1
+            s_lo[sp], s_n[sp], s_st[sp] = s_lo[t], n2, 0
+            sp += 1
+        elif s_st[t] == 1:
+            s_st[t] = 2
+            s_lo[sp], s_n[sp], s_st[sp] = s_lo[t] + n2, cn - n2, 0
+            sp += 1
+        else:
+            vm[nv - 2] = vm[nv - 2] + vm[nv - 1]
+            vy[nv - 2] = vy[nv - 2] + vy[nv - 1]
+            nv -= 1
+            sp -= 1
+    return vm[0], vy[0]
 
 
 @njit(cache=True, nogil=True)

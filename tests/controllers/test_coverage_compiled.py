@@ -90,3 +90,21 @@ def test_a_whole_run_is_the_same_bytes(monkeypatch, tmp_path, defence):
         run = rink_sim.simulate("finland", defence=spec, duration=6.0)
         traces.append(rink_sim.write_trace(run, tmp_path / f"{force}.csv").read_bytes())
     assert traces[0] == traces[1]
+
+
+@pytest.mark.skipif(not safety_jit.ENABLED, reason="numba's JIT is disabled")
+@pytest.mark.parametrize("n", [1, 2, 7, 8, 9, 16, 127, 128, 129, 130, 136, 255, 256, 257, 260,
+                               300, 513, 1031, 4099])
+def test_pairwise_sums_walk_numpys_tree(n):
+    # every branch of numpy's float32 pairwise sum (a block of < 8, a block of <= 128, one and
+    # several levels of halving): reduceat's sum of a run is its first cell plus the pairwise sum
+    # of the rest, and the y moment sums the float32 products numpy forms first
+    rng = np.random.default_rng(n)
+    a = rng.random(n + 3).astype(np.float32) * np.float32(1e3)
+    ys = (rng.random(n + 3) * 50).astype(np.float32)
+    lo = 2
+    m, y = coverage_jit._pairwise2(a, lo + 1, n - 1, ys, 0)
+    want_m = np.add.reduceat(a[lo:lo + n], [0])[0]
+    want_y = np.add.reduceat(a[lo:lo + n] * ys[lo:lo + n], [0])[0]
+    assert (a[lo] + m).tobytes() == want_m.tobytes()
+    assert (a[lo] * ys[lo] + y).tobytes() == want_y.tobytes()
