@@ -80,20 +80,20 @@ def _pairs(n: int) -> tuple[np.ndarray, ...]:
     return got
 
 
-def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows ``[a[i, c], b[i, c])`` of grid column c owned by defender i (eq. 2), (n, nx) each.
+def bisector_rows(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where each pair's bisector crosses each column, before rounding (n >= 2): ``raw``
+    (npair, nx) float64, for the pair ``(pi, pj)`` of :func:`_pairs` in row q, the row index
+    ``sg t`` (below) and, for a level pair, ``dx x - rhs_c``; ``up`` and ``level`` (npair,)."""
+    raw = np.empty((len(x) * (len(x) - 1) // 2, lay.nx))
+    up, level = _bisector_rows(lay, x, raw)
+    return raw, up, level
 
-    Ties go to the lowest index (cell centres within 1e-9 rows of a bisector count as on it).
-    Defenders whose y differ by less than 1e-12 m count as level. The runs of a column partition
-    it except, conceivably, where rounding splits a three-way tie near the snapping threshold;
-    :func:`cell_mass_centroid` checks and then falls back to the cell-by-cell rule.
-    """
+
+def _bisector_rows(lay: GridLayout, x: np.ndarray, out: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
     pre = _columns(lay)
-    n, ny, xs = len(x), lay.ny, pre.xs
-    if n == 1:
-        return np.zeros((1, lay.nx), dtype=np.intp), np.full((1, lay.nx), ny, dtype=np.intp)
-    pi, pj, pair_of, first, diff = _pairs(n)
-    npair = len(pi)
+    xs = pre.xs
+    pi, pj, _, _, diff = _pairs(len(x))
     d = diff @ x
     dx, dy = d[:, 0], d[:, 1]
     s = np.einsum("ij,ij->i", x, x)
@@ -107,12 +107,28 @@ def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     up = dy > 0
     sg = np.where(up, 1.0, -1.0)
     inv = sg * pre.inv_h / np.where(level, 1.0, dy)
+    np.subtract((rhs_c * inv + sg * pre.t0)[:, None], (dx * inv)[:, None] * xs, out=out)
+    if level.any():  # constraint independent of y: i keeps the whole column iff dx x <= rhs_c
+        out[level] = dx[level][:, None] * xs - rhs_c[level][:, None]
+    return up, level
+
+
+def column_bounds(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs' bounds on the rows of each column, for :func:`column_runs` (n >= 2):
+    ``ext`` (npair + 2, nx) float64, the bound of pair ``(pi, pj)`` of :func:`_pairs` in row q
+    and the column's ends 0 and ny in the last two rows; ``up`` (npair,), whether the bound is
+    an upper one for the pair's smaller index (its lower defender, or a level pair)."""
+    n, ny = len(x), lay.ny
+    npair = n * (n - 1) // 2
     # rows 0..npair-1: the pairs' bounds; the last two rows: the column's ends 0 and ny
     ext = np.empty((npair + 2, lay.nx))
     ext[npair] = 0.0
     ext[npair + 1] = ny
     bound = ext[:npair]
-    np.subtract((rhs_c * inv + sg * pre.t0)[:, None], (dx * inv)[:, None] * xs, out=bound)
+    up, level = _bisector_rows(lay, x, bound)
+    sg = np.where(up, 1.0, -1.0)
+    any_level = level.any()
+    raw_level = bound[level] if any_level else None
     # snap to 1e-9 rows (np.round(bound, 9), spelled out in place): a cell centre on a bisector
     # (a tie) is then seen exactly by every pair, also where three bisectors meet, so the
     # tie-break stays consistent
@@ -124,11 +140,26 @@ def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     bound += up.astype(np.float64)[:, None]
     np.maximum(bound, 0.0, out=bound)
     np.minimum(bound, float(ny), out=bound)
-    if level.any():
-        # constraint independent of y: i keeps the whole column iff dx x <= rhs_c
-        keep_i = np.round(dx[level][:, None] * xs - rhs_c[level][:, None], 9) <= 0.0
-        bound[level] = np.where(keep_i, float(ny), 0.0)
+    if raw_level is not None:  # a level pair: i keeps the whole column or none of it
+        bound[level] = np.where(np.round(raw_level, 9) <= 0.0, float(ny), 0.0)
         up = up | level  # level pairs act like "i below j" with that bound
+    return ext, up
+
+
+def column_runs(lay: GridLayout, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``[a[i, c], b[i, c])`` of grid column c owned by defender i (eq. 2), (n, nx) each.
+
+    Ties go to the lowest index (cell centres within 1e-9 rows of a bisector count as on it).
+    Defenders whose y differ by less than 1e-12 m count as level. The runs of a column partition
+    it except, conceivably, where rounding splits a three-way tie near the snapping threshold;
+    :func:`cell_mass_centroid` checks and then falls back to the cell-by-cell rule.
+    """
+    n, ny = len(x), lay.ny
+    if n == 1:
+        return np.zeros((1, lay.nx), dtype=np.intp), np.full((1, lay.nx), ny, dtype=np.intp)
+    _, _, pair_of, first, _ = _pairs(n)
+    npair = n * (n - 1) // 2
+    ext, up = column_bounds(lay, x)
     # the bound is an upper one for the lower defender of the pair, a lower one for the other
     lower_side = first != up[pair_of]  # (n, n-1): the bound from j is i's lower bound
     # (n-1, n, nx) gathers reduced over their leading axis: one elementwise max / min
@@ -162,6 +193,40 @@ def cell_mass_centroid(
     if phi.shape != lay.shape:
         raise ValueError(f"phi: shape {phi.shape}; allowed the grid's {lay.shape}")
     return cell_mass_centroid_unchecked(lay, phi, x)
+
+
+IMPORT_MIN_FRAMES = 4500
+"""Runs of at least this many frames import numba for the compiled cell sums
+(:func:`prepare_for_run`); shorter ones use them only where numba is loaded already.
+
+Measured (whole processes of the long power play, ``bdc-2022-02-12-switzerland-at-roc-p3-pp3``,
+``--no-video --no-metrics``, best of 5 interleaved, load ~1.5 on 2 cores): numba preloaded against
+not, +0.42 s at 601 frames (``--duration 20``), +0.30 s at 1801 (``--duration 60``), -0.10 s at
+all 5284 frames. So numba costs ~0.49 s once (its import ~0.27 s; its first call ~0.2 s more,
+most of it ``scipy.linalg``, which numba imports to look for BLAS) and the compiled sums save
+~0.11 ms a frame (``benchmarks/bench_controller.py --parts --numba``: cells 108 µs against
+numpy's 157 µs, the whole step 0.22 against 0.30 ms): break-even at ~4400 frames (2.4 minutes
+of play at 30 fps). Above the threshold a run gains ~0.1 s per 1000
+frames; below it, the numpy path stays the cheaper one."""
+
+
+def prepare_for_run(frames: int | None) -> bool:
+    """Where a run of ``frames`` frames (None: unknown) of the paper step is long enough
+    (:data:`IMPORT_MIN_FRAMES`), import numba so :func:`cell_mass_centroid_unchecked` runs
+    compiled; warns (logging) when the kernel is not in numba's cache yet. Returns whether the
+    compiled path is on. Changes no number: both paths give the same bits."""
+    if "numba" not in sys.modules and (frames is None or frames < IMPORT_MIN_FRAMES):
+        return False
+    try:
+        import numba  # noqa: F401  (coverage_jit.active() asks whether it is loaded)
+
+        from controllers import coverage_jit
+    except ImportError:  # pragma: no cover - numba is a dependency; a broken install runs numpy
+        return False
+    if not coverage_jit.active():
+        return False
+    coverage_jit.warn_if_compiling()
+    return True
 
 
 def cell_mass_centroid_unchecked(
