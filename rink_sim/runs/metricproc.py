@@ -87,58 +87,24 @@ def _child_env() -> dict[str, str]:
     return env
 
 
-_BLAS_SYMBOLS = (("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
-                 ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
-                 ("openblas_get_num_threads64_", "openblas_set_num_threads64_"),
-                 ("openblas_get_num_threads", "openblas_set_num_threads"))
-
-
-def _openblas() -> list[tuple[Any, Any]]:
-    """``(get, set)`` thread-count functions of each OpenBLAS this process has loaded (numpy's,
-    scipy's), found in /proc/self/maps; empty where that cannot be read."""
-    import ctypes
-
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as fh:
-            paths = {line.split()[-1] for line in fh if "openblas" in line.lower()}
-    except OSError:
-        return []
-    found = []
-    for path in sorted(p for p in paths if p.startswith("/")):
-        try:
-            lib = ctypes.CDLL(path)  # loaded already: the same library, not a second copy
-        except OSError:
-            continue
-        for get, set_ in _BLAS_SYMBOLS:
-            if hasattr(lib, get) and hasattr(lib, set_):
-                found.append((getattr(lib, get), getattr(lib, set_)))
-                break
-    return found
-
-
 @contextlib.contextmanager
 def blas_threads(limit: int) -> Iterator[None]:
-    """At most ``limit`` OpenBLAS threads in this process inside the block, restored after.
+    """At most ``limit`` BLAS threads in this process inside the block, restored after
+    (threadpoolctl, which finds every BLAS and OpenMP library the process has loaded).
 
     While the metrics process has the second core, the simulation's BLAS calls (the density's
     matrix products) must not wait on a second BLAS thread the child keeps from running: with
     two threads the simulation ran ~35 % slower beside the child, with one ~2 % slower than
     alone. The products are the same bits with any number of threads (OpenBLAS splits a matrix
     product by rows and columns of the result, never along the summed axis; the traces are
-    compared in the tests and the benchmark)."""
-    changed = []
-    for get, set_ in _openblas():
-        with contextlib.suppress(Exception):
-            old = int(get())
-            if old > limit:
-                set_(limit)
-                changed.append((set_, old))
+    compared in the tests and the benchmark). Without threadpoolctl the block runs unchanged."""
     try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a declared dependency; a bare install just runs
         yield
-    finally:
-        for set_, old in changed:
-            with contextlib.suppress(Exception):
-                set_(old)
+        return
+    with threadpool_limits(limits=limit, user_api="blas"):
+        yield
 
 
 def trace_numbers(a: Any) -> np.ndarray:

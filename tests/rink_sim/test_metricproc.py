@@ -244,3 +244,21 @@ def test_a_failed_write_leaves_no_metrics_file(tmp_path, monkeypatch):
                  "--trace", str(out / "t.trace.csv")]) != 0
     assert used and used[0] is not None  # the child's answer was being written
     assert sorted(p.name for p in out.iterdir() if "trace" not in p.name) == []
+
+
+def test_blas_threads_limits_the_blas_inside_the_block_only():
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from rink_sim.runs.metricproc import blas_threads
+
+    def counts() -> list[int]:
+        return [i["num_threads"] for i in threadpoolctl.threadpool_info()
+                if i["user_api"] == "blas"]
+
+    before = counts()
+    assert before, "numpy's BLAS is loaded"
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        outer = counts()
+        with blas_threads(1):
+            assert counts() == [1] * len(outer)
+        assert counts() == outer
+    assert counts() == before
