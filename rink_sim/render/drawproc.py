@@ -30,7 +30,7 @@ from types import TracebackType
 from typing import Any
 
 from rink_sim.errors import OutputError
-from rink_sim.render.feed import FeedClosed, FrameFeed
+from rink_sim.render.feed import FeedClosed, FrameFeed, stop_child
 from rink_sim.render.video import Mp4Writer
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -159,19 +159,9 @@ class DrawProcess:
 
     def _stop(self) -> None:
         """Kill the child (if it still runs) and close everything."""
-        proc, self._proc = self._proc, None
-        if proc is not None:
-            with contextlib.suppress(OSError):
-                proc.kill()
-            with contextlib.suppress(OSError):
-                proc.wait()
-        if self._feed is not None:
-            self._feed.close()
-            self._feed = None
-        if self._log is not None:
-            with contextlib.suppress(OSError):
-                self._log.close()
-            self._log = None
+        proc, feed, log = self._proc, self._feed, self._log
+        self._proc = self._feed = self._log = None
+        stop_child(proc, feed, log)
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:

@@ -165,6 +165,24 @@ class FrameFeed:
             self._close_fd(fd)
 
 
+def stop_child(proc: Any, feed: FrameFeed | None, log: Any) -> None:
+    """Kill a feed's child process (a ``subprocess.Popen``, None when gone) if it still runs, reap
+    it and close its stdout pipe, the feed and the child's log file; every step tolerates what
+    is closed already (the drawing and the metrics processes stop their children with it)."""
+    if proc is not None:
+        with contextlib.suppress(OSError):
+            proc.kill()
+        with contextlib.suppress(OSError):
+            proc.wait()
+        if proc.stdout is not None:
+            proc.stdout.close()
+    if feed is not None:
+        feed.close()
+    if log is not None:
+        with contextlib.suppress(OSError):
+            log.close()
+
+
 def read_feed(ring_fd: int, ctrl_r: int, ack_w: int) -> Iterator[Any]:
     """The child's end: each object the parent sent (:meth:`FrameFeed.send_object`), unpickled
     (a copy: its place in the ring is freed at once). Ends at the parent's end marker; raises

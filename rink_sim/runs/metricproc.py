@@ -300,21 +300,11 @@ class MetricsProcess:
         self._stop()
 
     def _stop(self) -> None:
-        proc, self._proc = self._proc, None
-        if proc is not None:
-            with contextlib.suppress(OSError):
-                proc.kill()
-            with contextlib.suppress(OSError):
-                proc.wait()
-            if proc.stdout is not None:
-                proc.stdout.close()
-        if self._feed is not None:
-            self._feed.close()
-            self._feed = None
-        if self._log is not None:
-            with contextlib.suppress(OSError):
-                self._log.close()
-            self._log = None
+        from rink_sim.render.feed import stop_child
+
+        proc, feed, log = self._proc, self._feed, self._log
+        self._proc = self._feed = self._log = None
+        stop_child(proc, feed, log)
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
