@@ -85,10 +85,7 @@ class SkaterWorld(World):
         live = self._live_attackers(targets, present)
         set_vel, set_force = writers()
         handles = self._def_handles
-        st = self._state.read()
-        off = self._def_off
-        pos = [(st[o], st[o + 1]) for o in off]
-        vel = [(st[o + 2], st[o + 3]) for o in off]
+        st, pos, vel = self._defender_state()
         step, hypot = self.space.step, math.hypot
         for k in range(n):
             left = (n - k) * dt

@@ -255,10 +255,7 @@ class World:
         set_vel, set_force = writers()
         cmds = u.tolist()
         handles = self._def_handles
-        st = self._state.read()
-        off = self._def_off
-        pos = [(st[o], st[o + 1]) for o in off]
-        vel = [(st[o + 2], st[o + 3]) for o in off]
+        st, pos, vel = self._defender_state()
         step, hypot = self.space.step, math.hypot
         peak = self.max_force_applied
         for k in range(n):
@@ -302,6 +299,12 @@ class World:
         """Every body's state after an observer ran (it may have moved, added or removed
         bodies): the state list and the defenders' positions and velocities."""
         self._refresh()
+        return self._defender_state()
+
+    def _defender_state(self) -> tuple[list[float], list[tuple[float, float]],
+                                       list[tuple[float, float]]]:
+        """Every body's state read in one call (:class:`SpaceState`), and the defenders'
+        positions and velocities taken from it."""
         st = self._state.read()
         off = self._def_off
         return st, [(st[o], st[o + 1]) for o in off], [(st[o + 2], st[o + 3]) for o in off]
