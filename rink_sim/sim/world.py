@@ -296,15 +296,13 @@ class World:
 
     def _reread(self) -> tuple[list[float], list[tuple[float, float]],
                                list[tuple[float, float]]]:
-        """Every body's state after an observer ran (it may have moved, added or removed
-        bodies): the state list and the defenders' positions and velocities."""
+        """:meth:`_defender_state` after an observer ran (it may have moved or swapped bodies)."""
         self._refresh()
         return self._defender_state()
 
     def _defender_state(self) -> tuple[list[float], list[tuple[float, float]],
                                        list[tuple[float, float]]]:
-        """Every body's state read in one call (:class:`SpaceState`), and the defenders'
-        positions and velocities taken from it."""
+        """Every body's state in one read, and the defenders' positions and velocities."""
         st = self._state.read()
         off = self._def_off
         return st, [(st[o], st[o + 1]) for o in off], [(st[o + 2], st[o + 3]) for o in off]
