@@ -31,7 +31,13 @@ from enum import Enum
 
 import numpy as np
 
-from controllers.geometry import DensityGeometry, GridLayout, paper_outline, points_in_polygon
+from controllers.geometry import (
+    DensityGeometry,
+    GridLayout,
+    grid_in_polygon,
+    paper_outline,
+    points_in_polygon,
+)
 from controllers.params import Params
 
 
@@ -226,7 +232,7 @@ class DensityGrid:
         self.layout = GridLayout.covering(lo[0], geom.half_x, lo[1], hi[1], prm.grid)
         lay = self.layout
         pts = lay.points()
-        on = points_in_polygon(pts, self.outline) & (pts[:, 0] <= geom.half_x)
+        on = grid_in_polygon(lay.xs, lay.ys, self.outline) & (pts[:, 0] <= geom.half_x)
         house = geom.in_house(pts)
         base = on * distance_gain(pts, geom) * np.where(house, prm.p, 1.0)
         w_goal = on * gaussian(pts, np.asarray(geom.goal), geom.variance(prm.sigma2))

@@ -81,6 +81,31 @@ def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     return out
 
 
+def grid_in_polygon(xs: np.ndarray, ys: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """:func:`points_in_polygon` of the grid of every ``(x, y)`` for x in ``xs``, y in ``ys``,
+    in row-major order (y outer, x inner; :meth:`GridLayout.points`), the same booleans.
+
+    An edge's crossing abscissa depends on the row only, so it is formed once per row, with the
+    very operations :func:`points_in_polygon` applies per point, and the crossings to a point's
+    right are counted by a binary search in the row's sorted crossings instead of by one
+    comparison per point and edge: a rink-sized grid in ~3 ms instead of ~90."""
+    xs = np.asarray(xs, dtype=float)
+    ys = np.asarray(ys, dtype=float)
+    poly = np.asarray(polygon, dtype=float)
+    x1, y1 = poly[:, 0], poly[:, 1]
+    x2, y2 = np.roll(x1, -1), np.roll(y1, -1)
+    out = np.empty((len(ys), len(xs)), dtype=bool)
+    for r, y in enumerate(ys):
+        crosses = (y1 > y) != (y2 > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_at = x1[crosses] + (y - y1[crosses]) * (x2[crosses] - x1[crosses]) \
+                / (y2[crosses] - y1[crosses])
+        x_at.sort()
+        right = len(x_at) - np.searchsorted(x_at, xs, side="right")  # crossings with x < x_at
+        out[r] = right % 2 == 1
+    return out.reshape(-1)
+
+
 def paper_outline() -> np.ndarray:
     """The ice Q of the paper's rink: ``rounded_rectangle(61, 30, 8.5)``."""
     return rounded_rectangle(*PAPER_RINK)
