@@ -234,14 +234,19 @@ def _check_on_ice(src: _Src, rink: Rink, items: list[_OnIce], fps: float) -> Non
     if not items:
         return
     every = np.vstack([xy for _, xy, _ in items])
+    d_every = _board_distance(rink, every)  # one pass; each point's distance is its own
+    if not np.any(d_every < -BOARD_TOL):
+        return
+    start = 0
     for field, xy, frames in items:
-        d = _board_distance(rink, xy)
+        d = d_every[start:start + len(xy)]
+        start += len(xy)
         bad = np.flatnonzero(d < -BOARD_TOL)
         if not bad.size:
             continue
         i = int(bad[0])
         # a unit mix-up moves most points off the ice and scaling by one foot brings all back
-        feet = (np.mean(_board_distance(rink, every) < -BOARD_TOL) >= 0.25
+        feet = (np.mean(d_every < -BOARD_TOL) >= 0.25
                 and np.all(_board_distance(rink, every * FOOT) >= -BOARD_TOL))
         hint = (" — looks like feet? the positions fit the rink after × 0.3048; give metres"
                 if feet else "")
