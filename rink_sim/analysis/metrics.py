@@ -41,7 +41,7 @@ from controllers.density import DensityGrid
 from controllers.params import Params
 from rink_sim.analysis.frame_measures import PER_FRAME_COLUMNS, measure, summarise
 from rink_sim.analysis.frame_terms import CoverageFrames, kernel
-from rink_sim.analysis.grid_pass import GridSeries, coverage_inputs, grid_series
+from rink_sim.analysis.grid_pass import coverage_inputs, grid_series
 from rink_sim.analysis.measures import (
     GOAL_SIDE_RADIUS,
     HOUSE_RADIUS,
@@ -184,12 +184,9 @@ def evaluate_trace(trace_path: str | Path, scene: Scene | None = None,
     return evaluate(trace if trace is not None else read_trace(trace_path), scene, params)
 
 
-def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None,
-             grid: GridSeries | None = None) -> Metrics:
+def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None) -> Metrics:
     """Compute every metric of a :class:`Trace` read from a file or built in memory
-    (:func:`rink_sim.sim.trace.trace_from_frames`); see :func:`evaluate_trace`. ``grid``: the
-    per-frame grid terms of exactly this trace already computed (:func:`grid_series`, e.g. by
-    the metrics process while the run simulated); None computes them here."""
+    (:func:`rink_sim.sim.trace.trace_from_frames`); see :func:`evaluate_trace`."""
     trace_path = tr.path
     scn = scene if scene is not None else _scene_for(tr)
     prm = params if params is not None else _params_for(tr)
@@ -201,15 +198,11 @@ def evaluate(tr: Trace, scene: Scene | None = None, params: Params | None = None
     # the grid-free measures of every frame at once (elementwise: the same numbers)
     block = measure(fr.frames, fr.t, fr.att, fr.holder, fr.defenders, geom,
                     real[fr.frames] if real is not None else None)
-    if grid is None:
-        vel = np.nan_to_num(scn.attacker_velocities(), nan=0.0)
-        cover = CoverageFrames(DensityGrid(rink.outline, prm, geom), geom)
-        inputs = [coverage_inputs(fr.att[k], int(fr.holder[k]), fr.defenders[k], fr.puck[k],
-                                  vel[fr.frames[k]], prm.puck_in_flight) for k in range(n_k)]
-        grid = grid_series(cover, fr.frames, fr.cent, inputs, kernel(n_k))
-    elif not np.array_equal(grid.frames, fr.frames):
-        raise DataError(f"trace {str(tr.path)!r}: the grid terms given are of other frames "
-                        f"({len(grid.frames)} frames) than the trace's ({n_k})")
+    vel = np.nan_to_num(scn.attacker_velocities(), nan=0.0)
+    cover = CoverageFrames(DensityGrid(rink.outline, prm, geom), geom)
+    inputs = [coverage_inputs(fr.att[k], int(fr.holder[k]), fr.defenders[k], fr.puck[k],
+                              vel[fr.frames[k]], prm.puck_in_flight) for k in range(n_k)]
+    grid = grid_series(cover, fr.frames, fr.cent, inputs, kernel(n_k))
     out, summary, per_attacker = summarise(block, grid, _facing_share(tr.meta),
                                            tuple(scn.attacker_ids))
     defence = str(((tr.meta or {}).get("defence") or {}).get("name", "paper"))

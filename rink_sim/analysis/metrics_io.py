@@ -12,7 +12,6 @@ from typing import Any
 import numpy as np
 
 from rink_sim.analysis.charts import FORMATS, Panel, Series, chart_paths, save_chart
-from rink_sim.analysis.grid_pass import GridSeries
 from rink_sim.analysis.measures import GOAL_SIDE_RADIUS, HOUSE_RADIUS, LANE_RADIUS
 from rink_sim.analysis.metrics import PER_FRAME_COLUMNS, Metrics, evaluate
 from rink_sim.atomic import atomic_open
@@ -164,11 +163,9 @@ def format_table(metrics: Metrics) -> str:
 
 
 def evaluate_and_write(trace_path: str | Path, scene: Scene | None = None,
-                       trace: Trace | None = None, grid: GridSeries | None = None,
-                       chart: dict[str, bytes] | None = None) -> tuple[Metrics, list[Path]]:
+                       trace: Trace | None = None) -> tuple[Metrics, list[Path]]:
     """:func:`evaluate_trace`, then :func:`write_metrics` beside the trace; ``trace``: that
-    trace already read (:func:`rink_sim.sim.trace.read_trace`), so it is not read again;
-    ``grid`` and ``chart``: its grid terms and matched chart already computed."""
+    trace already read (:func:`rink_sim.sim.trace.read_trace`), so it is not read again."""
     tr = trace if trace is not None else read_trace(trace_path)
-    m = evaluate(tr, scene, grid=grid)
-    return m, write_metrics(m, metrics_stem(trace_path), chart)
+    m = evaluate(tr, scene)
+    return m, write_metrics(m, metrics_stem(trace_path))

@@ -241,17 +241,14 @@ def cmd_run(args: argparse.Namespace) -> int:
                 written, evaluated["deviation"] = write_answer(m, pre, proc, trace, scene)
                 evaluated["written"] = written
                 return list(written)
-            pre = None  # not this trace's (warned): all of it here
+        # no child, or its answer is not this trace's (warned): all of it here
         from rink_sim.analysis.deviation import write_deviation
         from rink_sim.analysis.metrics import evaluate
-        from rink_sim.runs.metricproc import chart_for, grid_for
         from rink_sim.sim.trace import read_trace
 
         tr = read_trace(trace)  # once, for the metrics and the deviation table
-        grid = grid_for(pre, tr) if pre is not None else None
-        m = evaluated["metrics"] = evaluate(tr, scene, grid=grid)
-        chart = chart_for(proc.chart(), m) if pre is not None else None
-        written = write_metrics(m, metrics_stem(trace), chart)
+        m = evaluated["metrics"] = evaluate(tr, scene)
+        written = write_metrics(m, metrics_stem(trace))
         dev = evaluated["deviation"] = write_deviation(trace, scene, tr)
         if dev is not None:
             written.append(dev[0])

@@ -3,7 +3,7 @@
 The child (:mod:`rink_sim.runs.metricworker`) answers with :class:`Precomputed` (every metric of
 the frames it was handed) and, for scenes with real defenders, :class:`MatchedChart`. The
 parent uses an answer only when it is for exactly the run's frames and parameters
-(:func:`metrics_for`, :func:`grid_for`, :func:`chart_for`) and writes the files from it
+(:func:`metrics_for`, :func:`chart_for`) and writes the files from it
 (:func:`write_answer`); otherwise it evaluates the trace itself, to the same bytes.
 """
 
@@ -19,7 +19,6 @@ import numpy as np
 
 from controllers.params import Params
 from rink_sim.sim.scene import Scene
-from rink_sim.sim.trace import Trace
 
 logger = logging.getLogger("rink_sim.runs.metricproc")
 """The metrics process's logger: its warnings are the process's."""
@@ -50,19 +49,6 @@ class MatchedChart:
     t: np.ndarray
     matched: np.ndarray
     chart: dict[str, bytes] | None
-
-
-def grid_for(pre: Precomputed | None, tr: Trace) -> Any:
-    """``pre``'s grid terms when they are those of trace ``tr`` (its frames, and the parameters
-    of its sidecar, which :func:`rink_sim.analysis.metrics.evaluate` uses), else None."""
-    if pre is None:
-        return None
-    if pre.params != (tr.meta or {}).get("params") or not np.array_equal(
-            pre.grid.frames, np.unique(tr["frame"])):
-        logger.warning("the metrics process evaluated other frames or parameters than the "
-                       "trace's; computing the metrics in this process")
-        return None
-    return pre.grid
 
 
 def metrics_for(pre: Precomputed | None, sent: np.ndarray, trace: Path, scene: Scene,

@@ -42,7 +42,6 @@ from rink_sim.runs.metricanswer import (  # noqa: F401  (the answers, re-exporte
     MatchedChart,
     Precomputed,
     chart_for,
-    grid_for,
     metrics_for,
     write_answer,
 )

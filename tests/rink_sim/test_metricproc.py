@@ -211,12 +211,14 @@ def test_answers_for_other_frames_are_not_used(tmp_path):
             mp.send(fr)
         pre = mp.finish()
         assert mp.chart() is None  # finland has no real defenders
-    tr = trace_from_frames(frames, meta={"params": Params().to_dict()})
-    assert pre is not None and metricproc.grid_for(pre, tr) is None
-    tr_short = trace_from_frames(frames[:-1], meta={"params": Params().to_dict()})
-    assert metricproc.grid_for(pre, tr_short) is pre.grid
-    other = trace_from_frames(frames[:-1], meta={"params": Params(p=5.0).to_dict()})
-    assert metricproc.grid_for(pre, other) is None
+    meta = {"params": Params().to_dict()}
+    every = np.array([fr.frame for fr in frames])
+    assert pre is not None
+    assert metricproc.metrics_for(pre, every, tmp_path / "t.csv", scene, meta) is None
+    m = metricproc.metrics_for(pre, every[:-1], tmp_path / "t.csv", scene, meta)
+    assert m is not None and np.array_equal(m.per_frame["frame"], every[:-1])
+    other = {"params": Params(p=5.0).to_dict()}
+    assert metricproc.metrics_for(pre, every[:-1], tmp_path / "t.csv", scene, other) is None
 
 
 def test_a_failed_write_leaves_no_metrics_file(tmp_path, monkeypatch):
