@@ -19,7 +19,6 @@ and the writer's block then removes the temporary MP4.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
 import subprocess
@@ -30,7 +29,7 @@ from types import TracebackType
 from typing import Any
 
 from rink_sim.errors import OutputError
-from rink_sim.render.feed import FeedClosed, FrameFeed, stop_child
+from rink_sim.render.feed import FeedClosed, FrameFeed, child_ended, stop_child
 from rink_sim.render.video import Mp4Writer
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -134,11 +133,7 @@ class DrawProcess:
     def _failure(self) -> OutputError:
         """The error to raise for a child that has gone or failed (waits for it to end)."""
         assert self._proc is not None and self._feed is not None
-        try:
-            code = self._proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:  # gone quiet without exiting: end it
-            self._proc.kill()
-            code = self._proc.wait()
+        code, said = child_ended(self._proc, self._log)
         done = f"after taking {max(0, self._feed.taken - 1)} of {self.frames_sent} frames"
         if code < 0:  # the first cause: ffmpeg may have stopped because of it
             name = signal.Signals(-code).name if -code in signal.valid_signals() else -code
@@ -146,16 +141,8 @@ class DrawProcess:
         ffmpeg = self.writer.ffmpeg_failed()
         if ffmpeg:
             return OutputError(f"{self._where}: ffmpeg failed {done}: {ffmpeg}")
-        said = self._said()
         return OutputError(f"{self._where}: the drawing process failed {done} (exit status "
                            f"{code}){': ' + said if said else ''}")
-
-    def _said(self) -> str:
-        with contextlib.suppress(OSError, ValueError):
-            self._log.seek(0)
-            lines = self._log.read()[-2000:].decode("utf-8", "replace").strip().splitlines()
-            return lines[-1].strip() if lines else ""
-        return ""
 
     def _stop(self) -> None:
         """Kill the child (if it still runs) and close everything."""

@@ -165,6 +165,25 @@ class FrameFeed:
             self._close_fd(fd)
 
 
+def child_ended(proc: Any, log: Any) -> tuple[int, str]:
+    """A feed's child that has gone or failed: its exit status (waiting up to 10 s, then
+    killing one gone quiet without exiting) and the last line it wrote to its stderr ``log`` (a
+    temporary binary file; "" when there is none)."""
+    import subprocess
+
+    try:
+        code = proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        code = proc.wait()
+    said = ""
+    with contextlib.suppress(OSError, ValueError):
+        log.seek(0)
+        lines = log.read()[-2000:].decode("utf-8", "replace").strip().splitlines()
+        said = lines[-1].strip() if lines else ""
+    return code, said
+
+
 def stop_child(proc: Any, feed: FrameFeed | None, log: Any) -> None:
     """Kill a feed's child process (a ``subprocess.Popen``, None when gone) if it still runs, reap
     it and close its stdout pipe, the feed and the child's log file; every step tolerates what

@@ -280,17 +280,10 @@ class MetricsProcess:
         return None
 
     def _died(self) -> str:
+        from rink_sim.render.feed import child_ended
+
         assert self._proc is not None
-        try:
-            code = self._proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            self._proc.kill()
-            code = self._proc.wait()
-        said = ""
-        with contextlib.suppress(OSError, ValueError):
-            self._log.seek(0)
-            lines = self._log.read()[-2000:].decode("utf-8", "replace").strip().splitlines()
-            said = lines[-1].strip() if lines else ""
+        code, said = child_ended(self._proc, self._log)
         return f"the metrics process failed (exit status {code}){': ' + said if said else ''}"
 
     def _fail(self, why: str) -> None:
