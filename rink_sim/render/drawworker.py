@@ -18,9 +18,6 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-EXIT_ERROR = 1
-EXIT_ORPHAN = 3
-
 
 def draw(ring: int, ctrl: int, ack: int, video: int) -> int:
     """Draw every frame of the feed into ffmpeg's stdin ``video``; the exit status."""
@@ -61,17 +58,12 @@ def main(argv: list[str]) -> int:
     from rink_sim.interrupts import worker_init
 
     worker_init()
-    from rink_sim.render.feed import FeedClosed
+    from rink_sim.render.feed import child_status
 
-    try:
+    def body() -> int:
         ring, ctrl, ack, video = (int(a) for a in argv)
         return draw(ring, ctrl, ack, video)
-    except FeedClosed:
-        return EXIT_ORPHAN
-    except Exception as e:  # one line for the parent's message
-        detail = " ".join(str(e).split())[:300]
-        sys.stderr.write(f"{type(e).__name__}: {detail}\n")
-        return EXIT_ERROR
+    return child_status(body)
 
 
 if __name__ == "__main__":

@@ -23,9 +23,10 @@ import os
 import pickle
 import select
 import struct
+import sys
 import tempfile
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
 RING_BYTES = 128 << 20
@@ -163,6 +164,26 @@ class FrameFeed:
                 ring.close()
         for fd in list(self._fds):
             self._close_fd(fd)
+
+
+CHILD_ERROR = 1
+"""A feed's child's exit status on an error (one line on its stderr)."""
+CHILD_ORPHAN = 3
+"""A feed's child's exit status when the parent went away without ending the stream."""
+
+
+def child_status(body: Callable[[], int]) -> int:
+    """A feed's child's exit status from its work ``body`` (its own status): :data:`CHILD_ORPHAN`
+    when the feed closed under it, :data:`CHILD_ERROR` on any other error, which it writes as one
+    line on stderr for the parent's message (:func:`child_ended`)."""
+    try:
+        return body()
+    except FeedClosed:
+        return CHILD_ORPHAN
+    except Exception as e:
+        detail = " ".join(str(e).split())[:300]
+        sys.stderr.write(f"{type(e).__name__}: {detail}\n")
+        return CHILD_ERROR
 
 
 def child_ended(proc: Any, log: Any) -> tuple[int, str]:

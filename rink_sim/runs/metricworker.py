@@ -25,9 +25,6 @@ import pickle
 import sys
 from typing import Any, BinaryIO
 
-EXIT_ERROR = 1
-EXIT_ORPHAN = 3
-
 
 def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO) -> None:
     """Every metric of the frames of the feed, batch after batch as they come, then (with real
@@ -112,19 +109,14 @@ def main(argv: list[str]) -> int:
     worker_init()
     out = os.dup(1)  # the answer's channel; stray prints go to stderr
     os.dup2(2, 1)
-    from rink_sim.render.feed import FeedClosed
+    from rink_sim.render.feed import child_status
 
-    try:
+    def body() -> int:
         ring, ctrl, ack = (int(a) for a in argv)
         with os.fdopen(out, "wb") as fh:
             evaluate_feed(ring, ctrl, ack, fh)
         return 0
-    except FeedClosed:
-        return EXIT_ORPHAN
-    except Exception as e:  # one line for the parent's message
-        detail = " ".join(str(e).split())[:300]
-        sys.stderr.write(f"{type(e).__name__}: {detail}\n")
-        return EXIT_ERROR
+    return child_status(body)
 
 
 if __name__ == "__main__":
