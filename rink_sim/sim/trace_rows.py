@@ -2,9 +2,9 @@
 (:func:`frame_text`), with the float format of :mod:`rink_sim.sim.trace` (``repr``, shortest
 round trip; empty for non-finite values; never ``-0.0``).
 
-:func:`frame_text` is byte for byte what ``csv.writer`` writes for :func:`frame_rows`, built in one
-piece per frame (all of a frame's floats formatted by one ``repr`` of a list); it declines (None)
-when an id would need CSV quoting, and the writer then uses the ``csv`` module.
+:func:`frame_text` is byte for byte what ``csv.writer`` writes for :func:`frame_rows`, the rows
+joined in one piece per frame (all of a frame's floats formatted by one ``repr`` of a list); it
+declines (None) when an id would need CSV quoting, and the writer then uses the ``csv`` module.
 """
 
 from __future__ import annotations
@@ -137,29 +137,11 @@ def _plain(text: str) -> bool:
 
 
 def frame_text(fr: TraceFrame) -> str | None:
-    """The CSV text ``csv.writer`` writes for :func:`frame_rows` (``\\n`` line ends), built
-    here in one piece; None when an id would need quoting (the caller then uses ``csv``)."""
-    frame, present, v, puck = _pieces(fr)
-    head = frame + "," + v[0] + ","
-    ids, holder = fr.attacker_ids, fr.puck_holder
-    lines: list[str] = []
-    k = 1
-    for j in present:
-        pid = ids[j]
-        if not _plain(pid):
+    """The CSV text ``csv.writer`` writes for :func:`frame_rows` (``\\n`` line ends): the same
+    rows joined by commas, which is what the writer does when no field needs quoting; None when
+    an id would need it (the caller then uses ``csv``). The floats and the empty cells never do."""
+    rows = _rows(fr)
+    for row in rows:  # the ids: the player's, and the pass-cut target's ("" when none)
+        if not (_plain(row[3]) and (row[15] == "" or _plain(row[15]))):
             return None
-        lines.append(f"{head}attack,{pid},{v[k]},{v[k + 1]},{v[k + 2]},{v[k + 3]},"
-                     f"{'1' if pid == holder else '0'},,,,,,,,\n")
-        k += 4
-    for i, pid in enumerate(fr.defender_ids):
-        target = fr.passcut_target[i]
-        if not (_plain(pid) and (target is None or _plain(target))):
-            return None
-        end = "," if target is None else f"{target},{v[k + 10]}"
-        lines.append(f"{head}defense,{pid},{v[k]},{v[k + 1]},{v[k + 2]},{v[k + 3]},0,"
-                     f"{v[k + 4]},{v[k + 5]},{v[k + 6]},{v[k + 7]},{v[k + 8]},{v[k + 9]},"
-                     f"{end}\n")
-        k += 11
-    if puck:
-        lines.append(f"{head}puck,puck,{v[k]},{v[k + 1]},{v[k + 2]},{v[k + 3]},0,,,,,,,,\n")
-    return "".join(lines)
+    return "".join([",".join(row) + "\n" for row in rows])
