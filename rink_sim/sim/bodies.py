@@ -5,9 +5,8 @@ pymunk's ``Body`` properties build a ``Vec2d`` for every read. These helpers cal
 Chipmunk functions the properties wrap, so they read and write exactly the same doubles, and fall
 back to the properties when pymunk's layout differs.
 
-* :func:`get_pos`, :func:`get_vel`, :func:`set_vel`, :func:`set_force`: one body at a time.
-* :func:`handle`, :func:`set_vel_h`, :func:`set_force_h`: the same writes on a handle taken once
-  (Chipmunk's body pointer), without a Python call in between per write.
+* :func:`handle` and :func:`writers`: a body's velocity and force written through a handle taken
+  once (Chipmunk's body pointer), without a Python call in between per write.
 * :class:`SpaceState`: every body's position and velocity in one Chipmunk call
   (``pymunk.batch``), as one flat list of Python floats; :class:`PlayerIndex`: where the
   defenders and the attackers present sit in it.
@@ -33,39 +32,9 @@ except ImportError:
     _batch = None
 
 
-def get_pos(body: pymunk.Body) -> tuple[float, float]:
-    if _cp is None:
-        p = body.position
-        return p.x, p.y
-    v = _cp.cpBodyGetPosition(body._body)
-    return v.x, v.y
-
-
-def get_vel(body: pymunk.Body) -> tuple[float, float]:
-    if _cp is None:
-        v = body.velocity
-        return v.x, v.y
-    c = _cp.cpBodyGetVelocity(body._body)
-    return c.x, c.y
-
-
-def set_vel(body: pymunk.Body, vx: float, vy: float) -> None:
-    if _cp is None:
-        body.velocity = (vx, vy)
-    else:
-        _cp.cpBodySetVelocity(body._body, (vx, vy))
-
-
-def set_force(body: pymunk.Body, fx: float, fy: float) -> None:
-    if _cp is None:
-        body.force = (fx, fy)
-    else:
-        _cp.cpBodySetForce(body._body, (fx, fy))
-
-
 # ---------------------------------------------------------------- handles
 def handle(body: pymunk.Body) -> Any:
-    """What :func:`set_vel_h` and :func:`set_force_h` write through: Chipmunk's body pointer,
+    """What :func:`writers`' functions write through: Chipmunk's body pointer,
     or the body itself when the C functions are not reachable."""
     return body if _cp is None else body._body
 

@@ -201,9 +201,16 @@ def test_body_helpers_read_and_write_what_the_properties_do(monkeypatch, c_funct
     body = pymunk.Body(85.0, 1.0)
     body.position = (1.0 / 3.0, -2.5e-7)
     body.velocity = (0.1 + 0.2, -3.0)
-    assert bodies.get_pos(body) == (body.position.x, body.position.y) == (1.0 / 3.0, -2.5e-7)
-    assert bodies.get_vel(body) == (0.1 + 0.2, -3.0)
-    bodies.set_vel(body, 1e-300, 2.0 / 7.0)
-    bodies.set_force(body, -4.0, 1.0 / 9.0)
+    space = pymunk.Space()
+    space.add(body, pymunk.Circle(body, 0.4))
+    state = bodies.SpaceState(space)
+    o = state.offsets([body])[0]
+    got = state.read()[o:o + 4]
+    assert got[:2] == [body.position.x, body.position.y] == [1.0 / 3.0, -2.5e-7]
+    assert got[2:] == [0.1 + 0.2, -3.0]
+    set_vel, set_force = bodies.writers()
+    h = bodies.handle(body)
+    set_vel(h, (1e-300, 2.0 / 7.0))
+    set_force(h, (-4.0, 1.0 / 9.0))
     assert tuple(body.velocity) == (1e-300, 2.0 / 7.0)
     assert tuple(body.force) == (-4.0, 1.0 / 9.0)
