@@ -313,7 +313,7 @@ class Rink:
         the other (:meth:`clamp_box`; the distance to the box is then that one coordinate's
         ``|d| < rho``, whatever the rounding). False is no verdict (raises ConfigError for a
         margin :meth:`clamp_inside` does not allow)."""
-        lo, hi_x, hi_y, lo_r, hx_r, hy_r = self._unchanged_box(margin)
+        lo, hi_x, hi_y, lo_r, hx_r, hy_r = self.unchanged_box(margin)
         for x, y in rows:
             if x != x or y != y:  # NaN: the projection keeps the row
                 continue
@@ -326,9 +326,10 @@ class Rink:
     def _unchanged_boxes(self) -> dict[float, tuple[float, ...]]:
         return {}
 
-    def _unchanged_box(self, margin: float) -> tuple[float, ...]:
+    def unchanged_box(self, margin: float) -> tuple[float, ...]:
         """``(lo, hi_x, hi_y, lo - r, hi_x + r, hi_y + r)`` of :meth:`clamp_box` with a slack
-        of 1e-9 m, kept per margin."""
+        of 1e-9 m, kept per margin: a point inside ``[lo, hi_x] × [lo - r, hi_y + r]`` or
+        ``[lo - r, hi_x + r] × [lo, hi_y]`` is surely left as it is by :meth:`clamp_inside`."""
         box = self._unchanged_boxes.get(margin)
         if box is None:
             lo, hi_x, hi_y, rho = self.clamp_box(margin, slack=1e-9)

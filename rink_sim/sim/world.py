@@ -99,8 +99,7 @@ class World:
         self.n_step_caps = 0
         """How often a defender's move in one physics step had to be shortened to ``max_step``."""
         self._safe_margin = p.radius - p.squeeze_tolerance
-        lo, hi_x, hi_y, rho = rink.clamp_box(self._safe_margin, slack=1e-9)
-        self._safe_test = (lo, hi_x, hi_y, lo - rho, hi_x + rho, hi_y + rho)
+        self._safe_test = rink.unchanged_box(self._safe_margin)
         """The squeeze net's quick test (:meth:`_enforce_limits`): inside the core box
         ``[lo, hi_x] × [lo, hi_y]`` stretched along x or along y by the corner disc."""
         self._def_handles = [handle(b) for b in self.defender_bodies]
