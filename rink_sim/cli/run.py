@@ -264,10 +264,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         proc = None
         if video is None and not args.no_metrics and not args.one_process:
             from rink_sim.runs.metricproc import MetricsProcess, blas_threads, worthwhile
+            from rink_sim.sim.simulation import frames_of
 
-            frames = scene.n_frames if args.duration is None else min(
-                scene.n_frames, int(args.duration * scene.fps) + 1)
-            if worthwhile(frames):  # the grid terms in a second process while it simulates
+            # the grid terms in a second process while it simulates
+            if worthwhile(frames_of(scene, args.duration)):
                 proc = stack.enter_context(MetricsProcess(scene, params))
         with blas_threads(1) if proc is not None else contextlib.nullcontext():
             res = run_scene(scene, outputs, observe=proc.send if proc is not None else None,

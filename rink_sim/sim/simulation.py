@@ -95,10 +95,7 @@ class Simulation:
         self.world_params = world_params if world_params is not None else WorldParams()
         if duration is not None and not duration > 0:
             raise ConfigError(f"--duration must be > 0 seconds, got {duration}")
-        n_total = scene.n_frames
-        self.n_frames = (
-            n_total if duration is None else min(n_total, int(round(duration * scene.fps)) + 1)
-        )
+        self.n_frames = frames_of(scene, duration)
         self.keep_phi = keep_phi
         rink = scene.rink
         self.defence: Defence = (defence if defence is not None
@@ -216,6 +213,14 @@ class Simulation:
         s.passcut_frames += int(np.count_nonzero(cmd.target >= 0))
         s.clamp_overrides += int(np.count_nonzero(cmd.clamp_overrode))
         s.qp_failures += int(np.count_nonzero(cmd.qp_failed))
+
+
+def frames_of(scene: Scene, duration: float | None) -> int:
+    """How many frames a run of ``scene`` simulates: all of them, or those of the first
+    ``duration`` seconds (None: the whole scene)."""
+    if duration is None:
+        return scene.n_frames
+    return min(scene.n_frames, int(round(duration * scene.fps)) + 1)
 
 
 def _runs_the_paper_step(defence: object) -> bool:
