@@ -40,8 +40,8 @@ from pathlib import Path
 
 import numpy as np
 from scipy.linalg import solveh_banded
-from scipy.optimize import linear_sum_assignment
 
+from rink_sim.analysis.assignment import assign
 from rink_sim.calibrate.cv import game_of
 from rink_sim.calibrate.fit import windows_of
 from rink_sim.calibrate.windows import matched_distance
@@ -53,18 +53,17 @@ EPS = 0.05
 
 def _assign(x: np.ndarray, real: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per frame, each defender's matched killer position (NaN: none) and the pair's score
-    weight (1 / pairs in the frame; 0: none)."""
+    weight (1 / pairs in the frame; 0: none): the score's own optimal assignment
+    (:func:`rink_sim.analysis.assignment.assign`, every frame at once)."""
     k_n, n = x.shape[:2]
+    sim_of = assign(x, real).sim_of  # (K, R): the defender paired with each killer, or -1
     tgt = np.full((k_n, n, 2), np.nan)
     w = np.zeros((k_n, n))
-    for k in range(k_n):
-        r = real[k][np.all(np.isfinite(real[k]), axis=1)]
-        if not len(r):
-            continue
-        c = np.hypot(x[k, :, None, 0] - r[None, :, 0], x[k, :, None, 1] - r[None, :, 1])
-        i, j = linear_sum_assignment(c)
-        tgt[k, i] = r[j]
-        w[k, i] = 1.0 / len(i)
+    kk, jj = np.nonzero(sim_of >= 0)
+    ii = sim_of[kk, jj]
+    tgt[kk, ii] = real[kk, jj]
+    pairs = np.count_nonzero(sim_of >= 0, axis=1)
+    w[kk, ii] = 1.0 / pairs[kk]
     return tgt, w
 
 
