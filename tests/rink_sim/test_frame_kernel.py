@@ -80,14 +80,7 @@ def jit_module():
 
 
 # ---------------------------------------------------------------- grid terms vs frame()
-@pytest.fixture(scope="module")
-def cover() -> CoverageFrames:
-    prm = Params()
-    rink = Rink.from_preset("paper")
-    geom = rink.density_geometry(prm)
-    return CoverageFrames(DensityGrid(rink.outline, prm, geom), geom)
-
-
+# ``cover``: tests/rink_sim/conftest.py
 def check(cover: CoverageFrames, jit, att, vel, holder, d, cent, puck=None) -> None:
     """The kernel's grid terms are frame()'s J and house protection and the centroid error of
     frame()'s exact moments, bit for bit (and the numpy path of grid_terms agrees too)."""

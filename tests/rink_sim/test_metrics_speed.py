@@ -17,14 +17,11 @@ import pytest
 from scipy.optimize import linear_sum_assignment
 
 from controllers.command import Command
-from controllers.density import DensityGrid
-from controllers.params import Params
 from rink_sim.analysis import frame_terms
 from rink_sim.analysis.assignment import assign
 from rink_sim.analysis.frame_terms import MOMENT_TOL, CoverageFrames
 from rink_sim.analysis.metrics import evaluate
 from rink_sim.sim.frames import TraceFrame
-from rink_sim.sim.rink import Rink
 from rink_sim.sim.scene import load_scene
 from rink_sim.sim.simulation import Simulation
 from rink_sim.sim.trace import _f, frame_rows, trace_from_frames
@@ -84,14 +81,7 @@ def test_assignment_by_hand():
 
 
 # ---------------------------------------------------------------- frame_quick vs frame
-@pytest.fixture(scope="module")
-def cover() -> CoverageFrames:
-    prm = Params()
-    rink = Rink.from_preset("paper")
-    geom = rink.density_geometry(prm)
-    return CoverageFrames(DensityGrid(rink.outline, prm, geom), geom)
-
-
+# ``cover``: tests/rink_sim/conftest.py
 def test_frame_quick_matches_frame(cover):
     rng = np.random.default_rng(7)
     refused = 0
