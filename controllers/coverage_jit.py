@@ -94,15 +94,11 @@ def _block2(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
 
 
 @njit(cache=True, nogil=True)
-def _pairwise2(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
+def _pairwise2_walk(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
                ) -> tuple[np.float32, np.float32]:
-    """numpy's float32 pairwise sums of ``a[lo:lo + n]`` and of its products with ``ys``
-    (:func:`_block2`): blocks of at most 128 cells, larger runs split in two halves at ``n / 2``
-    rounded down to a multiple of 8, the left half's sum plus the right's.
-
-    numpy recurses; this walks the same tree with an explicit stack, adding each pair of halves
-    in the same order: numba's on-disk cache cannot safely reload a recursive function
-    (numba/numba#6061, a segfault on the cached load)."""
+    """:func:`_pairwise2` of any length: numpy recurses; this walks the same tree with an
+    explicit stack, adding each pair of halves in the same order (numba's on-disk cache cannot
+    safely reload a recursive function: numba/numba#6061, a segfault on the cached load)."""
     if n <= 128:
         return _block2(a, lo, n, ys, row0)
     s_lo = np.empty(64, dtype=np.int64)  # pending ranges; depth <= log2(n / 64) + 1
@@ -136,6 +132,47 @@ def _pairwise2(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
             nv -= 1
             sp -= 1
     return vm[0], vy[0]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _half(n: int) -> int:
+    """Where numpy's pairwise sum splits ``n > 128`` cells: ``n / 2`` rounded down to a
+    multiple of 8."""
+    n2 = n // 2
+    return n2 - n2 % 8
+
+
+@njit(cache=True, nogil=True)
+def _pairwise2_deep(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
+                    ) -> tuple[np.float32, np.float32]:
+    """A half of a half in :func:`_pairwise2`: a block, else the two halves' blocks when both
+    fit, else the stack walk."""
+    if n <= 128:
+        return _block2(a, lo, n, ys, row0)
+    n2 = _half(n)
+    if n - n2 > 128:
+        return _pairwise2_walk(a, lo, n, ys, row0)
+    l0, l1 = _block2(a, lo, n2, ys, row0)
+    r0, r1 = _block2(a, lo + n2, n - n2, ys, row0)
+    return l0 + r0, l1 + r1
+
+
+@njit(cache=True, nogil=True)
+def _pairwise2(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
+               ) -> tuple[np.float32, np.float32]:
+    """numpy's float32 pairwise sums of ``a[lo:lo + n]`` and of its products with ``ys``
+    (:func:`_block2`): blocks of at most 128 cells, larger runs split in two halves at ``n / 2``
+    rounded down to a multiple of 8, the left half's sum plus the right's.
+
+    The first two levels of halving (runs of up to ~520 cells: a grid column) are plain calls,
+    without the stack walk's scratch arrays (:func:`_pairwise2_walk` takes deeper trees): the
+    same tree, the same additions in the same order."""
+    if n <= 128:
+        return _block2(a, lo, n, ys, row0)
+    n2 = _half(n)
+    l0, l1 = _pairwise2_deep(a, lo, n2, ys, row0)
+    r0, r1 = _pairwise2_deep(a, lo + n2, n - n2, ys, row0)
+    return l0 + r0, l1 + r1
 
 
 @njit(cache=True, nogil=True)
