@@ -270,8 +270,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             if worthwhile(frames_of(scene, args.duration)):
                 proc = stack.enter_context(MetricsProcess(scene, params))
         with blas_threads(1) if proc is not None else contextlib.nullcontext():
-            res = run_scene(scene, outputs, observe=proc.send if proc is not None else None,
-                            **run)
+            # the child measures every frame and writes the trace's rows
+            res = run_scene(scene, outputs,
+                            trace_writer=proc.trace_writer if proc is not None else None, **run)
         if not args.no_metrics and not evaluated:  # headless: after the run, out of its wall
             metrics(proc)  # time
     print(

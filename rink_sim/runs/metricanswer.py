@@ -1,7 +1,8 @@
 """The metrics process's answers (:mod:`rink_sim.runs.metricproc`) and their use.
 
-The child (:mod:`rink_sim.runs.metricworker`) answers with :class:`Precomputed` (every metric of
-the frames it was handed) and, for scenes with real defenders, :class:`MatchedChart`. The
+The child (:mod:`rink_sim.runs.metricworker`) answers with :class:`TraceDone` when it wrote the
+trace's rows, :class:`Precomputed` (every metric of the frames it was handed) and, for scenes
+with real defenders, :class:`MatchedChart`. The
 parent uses an answer only when it is for exactly the run's frames and parameters
 (:func:`metrics_for`, :func:`chart_for`) and writes the files from it
 (:func:`write_answer`); otherwise it evaluates the trace itself, to the same bytes.
@@ -22,6 +23,16 @@ from rink_sim.sim.scene import Scene
 
 logger = logging.getLogger("rink_sim.runs.metricproc")
 """The metrics process's logger: its warnings are the process's."""
+
+
+@dataclass(frozen=True)
+class TraceDone:
+    """The child's first answer when it wrote the trace's rows (:mod:`rink_sim.runs.childtrace`):
+    how many frames it appended to the trace's temporary file, and the file's size after them
+    [bytes]."""
+
+    frames: int
+    size: int
 
 
 @dataclass(frozen=True)

@@ -4,18 +4,21 @@ A frame's metrics need only that frame (the grid terms, :mod:`rink_sim.analysis.
 most of the cost; the grid-free measures, :mod:`rink_sim.analysis.frame_measures`).
 :class:`MetricsProcess` starts a child (:mod:`rink_sim.runs.metricworker`) before the
 simulation, which loads numba's kernel and matplotlib while the defence is built, and hands it
-the frames as the trace will hold them (:func:`frame_values`: the trace's numbers, so the child
-computes what :func:`rink_sim.analysis.metrics.evaluate` would from the file), :data:`BATCH` to
-a message. The frames go through the video's shared-memory feed (:mod:`rink_sim.render.feed`):
-the simulation never waits unless the child falls 1024 messages behind. The child measures each
-batch as it comes; after the run it answers with every metric and the CSVs' rows
+each frame's trace numbers (:func:`~rink_sim.sim.trace_rows.frame_numbers`, read as the trace
+file holds them by :func:`numbers_values`, so the child computes what
+:func:`rink_sim.analysis.metrics.evaluate` would from the file), :data:`BATCH` to a message.
+The frames go through the video's shared-memory feed (:mod:`rink_sim.render.feed`): the
+simulation never waits unless the child falls 1024 messages behind. The child measures each
+batch as it comes and, for the run's :meth:`MetricsProcess.trace_writer`, writes the trace's
+rows too (:mod:`rink_sim.runs.childtrace`); after the run it answers with every metric and the
+CSVs' rows
 (:class:`~rink_sim.runs.metricanswer.Precomputed`) and, for scenes with real defenders, the
 matched chart drawn (PNG and SVG bytes), so only the files are left to write
 (:mod:`rink_sim.runs.metricanswer`).
 
 Failures never hang and never change a number: a child that cannot start, dies or fails is
-reported in one warning line and the metrics are computed in this process instead (the same
-numbers, just later); the caller also discards the child's answer unless it is for exactly the
+reported in one warning line and the trace's rows and the metrics are written in this process
+instead (the same bytes, just later); the caller also discards the child's answer unless it is for exactly the
 trace's frames and parameters. The child runs in its own process group (a Ctrl-C reaches only
 this process, which kills it) and is started with ``posix_spawn``/``vfork`` (no ``fork()``).
 """
@@ -41,12 +44,15 @@ from controllers.params import Params
 from rink_sim.runs.metricanswer import (  # noqa: F401  (the answers, re-exported)
     MatchedChart,
     Precomputed,
+    TraceDone,
     chart_for,
     metrics_for,
     write_answer,
 )
 from rink_sim.sim.frames import TraceFrame
 from rink_sim.sim.scene import Scene
+from rink_sim.sim.trace import TraceWriter
+from rink_sim.sim.trace_rows import FrameNumbers, frame_numbers
 
 logger = logging.getLogger(__name__)
 
@@ -116,46 +122,29 @@ def trace_numbers(a: Any) -> np.ndarray:
 _NO_PUCK = np.full(2, np.nan)
 
 
-def frame_values(fr: TraceFrame, attacker_ids: tuple[str, ...]
-                 ) -> tuple[int, int, int, bytes]:
-    """What :func:`rink_sim.analysis.metrics._frames` reads back from ``fr``'s trace rows, as
-    ``(frame, holder, n, values)``: the holder's attacker column or -1, the number of defenders
-    and the float64 bytes of
-    ``t``, the attackers (m, 2; NaN where absent: not written), the defenders (n, 2), the puck
-    row's position (NaN without one) and the centroids (n, 2) (:func:`decode_values`)."""
-    att = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2)
-    d = np.asarray(fr.def_pos, dtype=float).ravel()
-    cent = np.asarray(fr.command.cent, dtype=float).ravel()
-    present = np.isfinite(att).all(axis=1)
+def numbers_values(num: FrameNumbers, attacker_ids: tuple[str, ...], n: int
+                   ) -> tuple[int, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What :func:`rink_sim.analysis.metrics._frames` reads back from the trace rows of a
+    frame's numbers (:func:`~rink_sim.sim.trace_rows.frame_numbers`, ``n`` defenders):
+    ``(holder, t, att, defenders, puck, cent)``, the holder's attacker column or -1, the
+    attackers (m, 2; NaN where absent: not written), the defenders (n, 2), the puck row's
+    position (NaN without one) and the centroids (n, 2), each as :func:`trace_numbers`."""
+    v = np.frombuffer(num.values, dtype=float)
+    p = len(num.present)
+    if v.size != 1 + 4 * p + 11 * n + (4 if num.puck else 0):
+        raise ValueError(f"frame {num.frame}: {v.size} numbers; {p} attackers present, {n} "
+                         f"defenders and {'a' if num.puck else 'no'} puck row make "
+                         f"{1 + 4 * p + 11 * n + (4 if num.puck else 0)}")
+    v = trace_numbers(v)
+    att = np.full((len(attacker_ids), 2), np.nan)
+    att[list(num.present)] = v[1:1 + 4 * p].reshape(p, 4)[:, :2]
+    d = v[1 + 4 * p:1 + 4 * p + 11 * n].reshape(n, 11)
+    puck = v[1 + 4 * p + 11 * n:3 + 4 * p + 11 * n] if num.puck else _NO_PUCK
     holder = -1
-    if fr.puck_holder is not None and fr.puck_holder in attacker_ids:
-        j = attacker_ids.index(fr.puck_holder)
-        holder = j if present[j] else -1
-    a, b = 1 + att.size, 1 + att.size + d.size
-    v = np.empty(b + 2 + cent.size)
-    v[0] = fr.t
-    v[1:a] = att.ravel()
-    v[a:b] = d
-    v[b:b + 2] = fr.puck if fr.puck_vel is not None and fr.puck is not None else _NO_PUCK
-    v[b + 2:] = cent
-    v += 0.0  # as trace_numbers: -0.0 as 0.0, anything not finite NaN
-    v[~np.isfinite(v)] = np.nan
-    if not present.all():
-        v[1:a][~np.repeat(present, 2)] = np.nan
-    return int(fr.frame), holder, len(fr.defender_ids), v.tobytes()
-
-
-def decode_values(raw: bytes, m: int, n: int
-                  ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`frame_values`' bytes as ``(t, att, defenders, puck, cent)`` for m attackers and n
-    defenders."""
-    v = np.frombuffer(raw, dtype=float)
-    if v.size != 1 + 2 * m + 4 * n + 2:
-        raise ValueError(f"a frame of {v.size} numbers; {m} attackers and {n} defenders make "
-                         f"{1 + 2 * m + 4 * n + 2}")
-    a, d = 1 + 2 * m, 1 + 2 * m + 2 * n
-    return (float(v[0]), v[1:a].reshape(m, 2), v[a:d].reshape(n, 2), v[d:d + 2],
-            v[d + 2:].reshape(n, 2))
+    if num.holder is not None and num.holder in attacker_ids:
+        j = attacker_ids.index(num.holder)
+        holder = j if j in num.present else -1
+    return holder, float(v[0]), att, d[:, 0:2].copy(), puck.copy(), d[:, 8:10].copy()
 
 
 class MetricsProcess:
@@ -178,8 +167,10 @@ class MetricsProcess:
         self._feed: Any = None
         self._proc: subprocess.Popen[bytes] | None = None
         self._log: Any = None
-        self._batch: list[tuple[int, int, int, bytes]] = []
+        self._batch: list[tuple[FrameNumbers, int]] = []
         self._sent: list[int] = []
+        self._trace = False  # the child writes the trace's rows (write_trace)
+        self._ended = False  # the stream is ended (end)
 
     @property
     def sent(self) -> np.ndarray:
@@ -221,10 +212,40 @@ class MetricsProcess:
         if fr.attacker_ids != self.attacker_ids:
             self._fail("a frame's attackers are not the scene's")
             return
-        self._batch.append(frame_values(fr, self.attacker_ids))
-        self._sent.append(int(fr.frame))
-        if len(self._batch) >= BATCH:
-            self._flush()
+        self.send_numbers(frame_numbers(fr), len(fr.defender_ids))
+
+    def send_numbers(self, num: FrameNumbers, n: int) -> bool:
+        """Hand the child one frame's trace numbers (``n`` defenders); False once it has
+        failed."""
+        if self.failed is not None:
+            return False
+        self._batch.append((num, n))
+        self._sent.append(num.frame)
+        return len(self._batch) < BATCH or self._flush()
+
+    def trace_writer(self, path: Path) -> TraceWriter:
+        """The run's trace writer: the child writes the rows while it measures them
+        (:class:`~rink_sim.runs.childtrace.ChildTrace`), unless it has failed already."""
+        if self.failed is not None:
+            return TraceWriter(path)
+        from rink_sim.runs.childtrace import ChildTrace
+
+        return ChildTrace(path, self)
+
+    def write_trace(self, tmp: Path, defender_ids: tuple[str, ...]) -> bool:
+        """Ask the child to append the rows of every frame it is handed from now on to the
+        trace's temporary file ``tmp`` (it never creates it); False once it has failed."""
+        if self.failed is not None or not self._flush():
+            return False
+        from rink_sim.render.feed import FeedClosed
+
+        try:
+            self._feed.send_object(("trace", str(tmp), tuple(defender_ids)))
+        except FeedClosed:
+            self._fail(self._died())
+            return False
+        self._trace = True
+        return True
 
     def _flush(self) -> bool:
         """Hand the frames gathered to the child in one message; False when it has gone."""
@@ -240,10 +261,10 @@ class MetricsProcess:
             return False
         return True
 
-    def finish(self) -> Precomputed | None:
-        """End the stream and wait for the child's grid terms; None (and :attr:`failed` says
-        why, in a warning) when there are none."""
-        if self.failed is not None:
+    def end(self) -> TraceDone | None:
+        """End the stream (once): the child has every frame. Returns the child's
+        :class:`TraceDone` when it writes the trace (None when it failed, or writes none)."""
+        if self.failed is not None or self._ended:
             return None
         from rink_sim.render.feed import FeedClosed
 
@@ -253,6 +274,24 @@ class MetricsProcess:
             self._feed.end()
         except FeedClosed:
             self._fail(self._died())
+            return None
+        self._ended = True
+        if not self._trace:
+            return None
+        got = self._answer()
+        if isinstance(got, TraceDone):
+            return got
+        if self.failed is None:
+            self._fail("the metrics process did not say what it wrote of the trace")
+        return None
+
+    def finish(self) -> Precomputed | None:
+        """End the stream (unless :meth:`end` did) and wait for the child's metrics; None (and
+        :attr:`failed` says why, in a warning) when there are none."""
+        if self.failed is not None:
+            return None
+        self.end()
+        if self.failed is not None:
             return None
         got = self._answer()
         return got if isinstance(got, Precomputed) else None
@@ -285,6 +324,12 @@ class MetricsProcess:
         assert self._proc is not None
         code, said = child_ended(self._proc, self._log)
         return f"the metrics process failed (exit status {code}){': ' + said if said else ''}"
+
+    def abandon(self, why: str) -> None:
+        """Stop the child, unless it has failed already, and leave everything to this process
+        (one warning saying ``why``)."""
+        if self.failed is None:
+            self._fail(why)
 
     def _fail(self, why: str) -> None:
         self.failed = why

@@ -7,9 +7,12 @@ it adds each frame to a :class:`~rink_sim.analysis.grid_pass.GridPass` (the comp
 when numba is there, numpy's two passes otherwise), measures the batch's grid-free metrics
 (:func:`rink_sim.analysis.frame_measures.measure`, the matched distance and the deviations
 included) and formats its rows of the metrics and deviation CSVs, so that at the end of the
-stream only the summary is left. It then writes its answers, pickled, to its standard output
+stream only the summary is left. Told to (a ``("trace", path, defender ids)`` message), it also
+appends each frame's trace rows to the parent's temporary trace file
+(:mod:`rink_sim.runs.childtrace`). It then writes its answers, pickled, to its standard output
 (the only thing written there: anything else printed goes to standard error): the
-:class:`~rink_sim.runs.metricproc.Precomputed` metrics at once, then, for scenes with real
+:class:`~rink_sim.runs.metricanswer.TraceDone` of the trace's rows first, when it wrote them,
+then the :class:`~rink_sim.runs.metricproc.Precomputed` metrics, then, for scenes with real
 defenders, the :class:`~rink_sim.runs.metricproc.MatchedChart` (drawn while the parent writes
 the files).
 
@@ -41,7 +44,7 @@ def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO) -> None:
     from rink_sim.analysis.grid_pass import GridPass, coverage_inputs
     from rink_sim.analysis.metrics_io import metrics_csv_rows
     from rink_sim.render.feed import read_feed
-    from rink_sim.runs.metricproc import MatchedChart, Precomputed, decode_values
+    from rink_sim.runs.metricproc import MatchedChart, Precomputed, TraceDone, numbers_values
 
     batches = read_feed(ring, ctrl, ack)
     setup: dict[str, Any] = next(batches)
@@ -56,27 +59,35 @@ def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO) -> None:
     gp = GridPass(CoverageFrames(DensityGrid(scene.rink.outline, prm, geom), geom), jit)
     vel = np.nan_to_num(scene.attacker_velocities(), nan=0.0)
     real = scene.defenders_real
-    m = len(scene.attacker_ids)
+    ids = tuple(scene.attacker_ids)
     blocks, csv_parts, dev_parts, devs = [], [], [], []
-    for batch in batches:
-        values = [decode_values(raw, m, n) for _, _, n, raw in batch]
-        frames = np.array([b[0] for b in batch], dtype=int)
-        holder = np.array([b[1] for b in batch], dtype=np.intp)
-        for (frame, h, _, _), (_, att, d, puck, cent) in zip(batch, values, strict=True):
+    trace: TraceRows | None = None
+    for msg in batches:
+        if isinstance(msg, tuple):  # ("trace", temporary file, defender ids)
+            trace = TraceRows(msg[1], ids, msg[2])
+            continue
+        if trace is not None:
+            trace.add(msg)
+        values = [numbers_values(num, ids, n) for num, n in msg]
+        frames = np.array([num.frame for num, _ in msg], dtype=int)
+        holder = np.array([v[0] for v in values], dtype=np.intp)
+        for frame, (h, _, att, d, puck, cent) in zip(frames.tolist(), values, strict=True):
             gp.add(frame, coverage_inputs(att, h, d, puck, vel[frame], prm.puck_in_flight),
                    cent)
-        t = np.array([v[0] for v in values], float)
-        defenders = np.stack([v[2] for v in values])
-        block = measure(frames, t, np.stack([v[1] for v in values]), holder, defenders, geom,
+        t = np.array([v[1] for v in values], float)
+        defenders = np.stack([v[3] for v in values])
+        block = measure(frames, t, np.stack([v[2] for v in values]), holder, defenders, geom,
                         real[frames] if real is not None else None)
-        block.out["coverage_cost"][:] = gp.cost[-len(batch):]
-        block.out["house_protection"][:] = gp.prot[-len(batch):]
+        block.out["coverage_cost"][:] = gp.cost[-len(msg):]
+        block.out["house_protection"][:] = gp.prot[-len(msg):]
         blocks.append(block)
         csv_parts.append(metrics_csv_rows(block.out))
         if real is not None:
             dev = deviations(defenders, real[frames])
             devs.append(dev)
             dev_parts.append(deviation_csv_rows(frames, t, dev))
+    if trace is not None:  # first: the parent publishes the trace while the rest is computed
+        _send(out, TraceDone(*trace.close()))
     if not blocks:
         raise ValueError("the stream ended without a frame")
     grid = gp.result()
@@ -96,6 +107,44 @@ def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO) -> None:
     t_all, matched = per_frame["t"], per_frame["matched_distance"]
     panel = matched_panel(t_all, matched, scene.name, prm.p)
     _send(out, MatchedChart(t_all, matched, render_chart(panel) if panel is not None else None))
+
+
+class TraceRows:
+    """The trace's rows appended to the parent's temporary file ``path`` (opened, never
+    created: :mod:`rink_sim.runs.childtrace`), batch after batch."""
+
+    def __init__(self, path: str, attacker_ids: tuple[str, ...],
+                 defender_ids: tuple[str, ...]) -> None:
+        import csv
+
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+        self.fh = open(fd, "w", newline="", encoding="utf-8")  # noqa: SIM115
+        self.csv = csv.writer(self.fh, lineterminator="\n")
+        self.ids = (attacker_ids, defender_ids)
+        self.frames = 0
+
+    def add(self, batch: list[Any]) -> None:
+        from rink_sim.sim.trace_rows import numbers_rows, numbers_text
+
+        att, dfd = self.ids
+        parts: list[str] = []
+        for num, _ in batch:
+            text = numbers_text(num, att, dfd)
+            if text is None:  # an id needs quoting: the csv module's writer, as the parent's
+                self.fh.write("".join(parts))
+                parts = []
+                self.csv.writerows(numbers_rows(num, att, dfd))
+            else:
+                parts.append(text)
+        self.fh.write("".join(parts))
+        self.frames += len(batch)
+
+    def close(self) -> tuple[int, int]:
+        """(frames written, the file's size) once every row is on the file."""
+        self.fh.flush()
+        size = os.fstat(self.fh.fileno()).st_size
+        self.fh.close()
+        return self.frames, size
 
 
 def _send(out: BinaryIO, answer: Any) -> None:

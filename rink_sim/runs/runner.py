@@ -143,6 +143,7 @@ def run_scene(
     meanwhile: Callable[[], Sequence[Path]] | None = None,
     draw_process: bool | None = None,
     observe: Callable[[TraceFrame], None] | None = None,
+    trace_writer: Callable[[Path], TraceWriter] | None = None,
 ) -> RunResult:
     """Simulate ``scene`` and write the requested outputs.
 
@@ -160,6 +161,10 @@ def run_scene(
 
     ``observe``: called with every frame after it is written to the trace (e.g.
     :meth:`rink_sim.runs.metricproc.MetricsProcess.send`).
+
+    ``trace_writer``: makes the trace's writer from its path (default
+    :class:`~rink_sim.sim.trace.TraceWriter`; e.g.
+    :meth:`rink_sim.runs.metricproc.MetricsProcess.trace_writer`, whose child writes the rows).
     """
     want_frames = outputs.video is not None or outputs.snapshot is not None
     prm = params if params is not None else Params()
@@ -188,7 +193,8 @@ def run_scene(
                     )
             start = time.perf_counter()
             with contextlib.ExitStack() as stack:
-                trace = stack.enter_context(TraceWriter(outputs.trace)) if outputs.trace else None
+                writer = trace_writer if trace_writer is not None else TraceWriter
+                trace = stack.enter_context(writer(outputs.trace)) if outputs.trace else None
                 sink: Callable[[TraceFrame], None] | None = None
                 if drawing is not None:
                     sink = drawing.send

@@ -39,7 +39,7 @@ import contextlib
 import csv
 import json
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -50,6 +50,12 @@ from rink_sim.atomic import atomic_open, atomic_path, describe_os_error
 from rink_sim.errors import DataError, OutputError
 from rink_sim.guards import MB, check_input_file, is_file
 from rink_sim.sim.frames import TraceFrame
+from rink_sim.sim.trace_rows import (
+    FrameNumbers,
+    frame_numbers,
+    numbers_rows,
+    numbers_text,
+)
 from rink_sim.sim.trace_rows import _f as _f  # re-exported: the trace's float format
 from rink_sim.sim.trace_rows import _fs as _fs
 from rink_sim.sim.trace_rows import frame_rows as frame_rows
@@ -83,7 +89,8 @@ class TraceWriter:
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
         self._cm = atomic_path(self.path, what="trace")
-        tmp = self._cm.__enter__()
+        self.tmp = tmp = self._cm.__enter__()
+        """the temporary file the rows go to until :meth:`close` publishes it"""
         try:
             self._fh: IO[str] = open(tmp, "w", newline="", encoding="utf-8")  # noqa: SIM115
         except OSError as e:
@@ -100,9 +107,16 @@ class TraceWriter:
             raise OutputError(describe_os_error(self.path, e)) from e
 
     def write(self, fr: TraceFrame) -> None:
-        text = frame_text(fr)
+        self.write_numbers(frame_numbers(fr), fr.attacker_ids, fr.defender_ids)
+
+    def write_numbers(self, num: FrameNumbers, attacker_ids: Sequence[str],
+                      defender_ids: Sequence[str]) -> None:
+        """:meth:`write` of the frame whose numbers are ``num``
+        (:func:`~rink_sim.sim.trace_rows.frame_numbers`)."""
+        text = numbers_text(num, attacker_ids, defender_ids)
         if text is None:  # an id needs quoting: the csv module's own writer
-            self._guard(lambda: self._csv.writerows(frame_rows(fr)))
+            rows = numbers_rows(num, attacker_ids, defender_ids)
+            self._guard(lambda: self._csv.writerows(rows))
         else:
             self._guard(lambda: self._fh.write(text))
         self.n_frames += 1

@@ -10,7 +10,9 @@ declines (None) when an id would need CSV quoting, and the writer then uses the 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator
+from array import array
+from collections.abc import Iterable, Iterator, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -65,13 +67,28 @@ def frame_rows(fr: TraceFrame) -> Iterator[list[str]]:
     return iter(_rows(fr))
 
 
-def _pieces(fr: TraceFrame) -> tuple[str, list[int], list[str], bool]:
-    """``(frame, present, v, puck)``: the frame number's text, the attackers present, every float
-    of the frame's rows written by :func:`_f` (``t``, then x y vx vy per attacker present, then
-    x y vx vy ux uy nx ny cx cy h per defender, then the puck's x y vx vy when ``puck``)."""
+class FrameNumbers(NamedTuple):
+    """What one frame's trace rows hold, before any float is written (:func:`frame_numbers`):
+    picklable, so another process can write the rows (:func:`numbers_text`) with the very
+    bytes :func:`frame_text` writes."""
+
+    frame: int
+    present: tuple[int, ...]
+    """the attackers present (finite x and y), in ``attacker_ids`` order"""
+    values: array
+    """``t``, then x y vx vy per attacker present, then x y vx vy ux uy nx ny cx cy h per
+    defender, then the puck's x y vx vy when :attr:`puck` (float64, as the arrays hold them)"""
+    puck: bool
+    holder: str | None
+    targets: tuple[str | None, ...]
+
+
+def frame_numbers(fr: TraceFrame) -> FrameNumbers:
+    """The :class:`FrameNumbers` of ``fr``; the arrays are turned into Python floats once per
+    frame (``tolist``), which is what ``float(v)`` of each element gives."""
     att = np.asarray(fr.att_pos, dtype=float).reshape(-1, 2).tolist()
     isfinite = math.isfinite
-    present = [j for j, (x, y) in enumerate(att) if isfinite(x) and isfinite(y)]
+    present = tuple(j for j, (x, y) in enumerate(att) if isfinite(x) and isfinite(y))
     c = fr.command
     n = len(fr.defender_ids)
     cols = np.concatenate([
@@ -89,24 +106,30 @@ def _pieces(fr: TraceFrame) -> tuple[str, list[int], list[str], bool]:
     if puck:
         floats += (float(fr.puck[0]), float(fr.puck[1]),  # type: ignore[index]
                    float(fr.puck_vel[0]), float(fr.puck_vel[1]))  # type: ignore[index]
-    return str(fr.frame), present, _fs_floats(floats), puck  # Python floats only, as above
+    return FrameNumbers(int(fr.frame), present, array("d", floats), puck, fr.puck_holder,
+                        tuple(fr.passcut_target))
 
 
-def _rows(fr: TraceFrame) -> list[list[str]]:
-    frame, present, v, puck = _pieces(fr)
+def numbers_rows(num: FrameNumbers, attacker_ids: Sequence[str], defender_ids: Sequence[str]
+                 ) -> list[list[str]]:
+    """The CSV rows of a frame's numbers: the attackers present, the defenders, then the puck
+    when the controller was given it; every float written by :func:`_f` (through
+    :func:`_fs_floats`, all of the frame's floats at once)."""
+    frame, present, puck = str(num.frame), num.present, num.puck
+    v = _fs_floats(num.values.tolist())  # Python floats only, as _fs_floats requires
     t = v[0]
     rows: list[list[str]] = []
-    ids, holder = fr.attacker_ids, fr.puck_holder
+    holder = num.holder
     k = 1
     for j in present:
-        pid = ids[j]
+        pid = attacker_ids[j]
         rows.append([
             frame, t, "attack", pid, v[k], v[k + 1], v[k + 2], v[k + 3],
             "1" if pid == holder else "0", "", "", "", "", "", "", "", "",
         ])  # fmt: skip
         k += 4
-    for i, pid in enumerate(fr.defender_ids):
-        target = fr.passcut_target[i]
+    for i, pid in enumerate(defender_ids):
+        target = num.targets[i]
         rows.append([
             frame, t, "defense", pid, v[k], v[k + 1], v[k + 2], v[k + 3], "0", v[k + 4],
             v[k + 5], v[k + 6], v[k + 7], v[k + 8], v[k + 9],
@@ -117,6 +140,10 @@ def _rows(fr: TraceFrame) -> list[list[str]]:
         rows.append([frame, t, "puck", "puck", v[k], v[k + 1], v[k + 2], v[k + 3], "0",
                      "", "", "", "", "", "", "", ""])
     return rows
+
+
+def _rows(fr: TraceFrame) -> list[list[str]]:
+    return numbers_rows(frame_numbers(fr), fr.attacker_ids, fr.defender_ids)
 
 
 _PLAIN: dict[str, bool] = {}
@@ -140,7 +167,13 @@ def frame_text(fr: TraceFrame) -> str | None:
     """The CSV text ``csv.writer`` writes for :func:`frame_rows` (``\\n`` line ends): the same
     rows joined by commas, which is what the writer does when no field needs quoting; None when
     an id would need it (the caller then uses ``csv``). The floats and the empty cells never do."""
-    rows = _rows(fr)
+    return numbers_text(frame_numbers(fr), fr.attacker_ids, fr.defender_ids)
+
+
+def numbers_text(num: FrameNumbers, attacker_ids: Sequence[str], defender_ids: Sequence[str]
+                 ) -> str | None:
+    """:func:`frame_text` of the frame whose numbers are ``num``."""
+    rows = numbers_rows(num, attacker_ids, defender_ids)
     for row in rows:  # the ids: the player's, and the pass-cut target's ("" when none)
         if not (_plain(row[3]) and (row[15] == "" or _plain(row[15]))):
             return None

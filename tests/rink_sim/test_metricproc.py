@@ -1,12 +1,15 @@
 """The metrics process (rink_sim.runs.metricproc) changes no number and never breaks a run.
 
-* :func:`frame_values` hands the child exactly what the trace file will hold (compared with
-  the trace read back, -0.0, absent attackers and the puck holder included);
+* :func:`numbers_values` reads from a frame's trace numbers exactly what the trace file will
+  hold (compared with the trace read back, -0.0, absent attackers and the puck holder
+  included);
 * ``run`` headless with the metrics process writes the very bytes ``--one-process`` writes
-  (metrics JSON but its trace path, metrics CSV, deviation CSV, the matched chart, the printed
-  table), and those are what ``evaluate`` of the trace file gives afterwards;
-* a child that cannot start, fails at once or is killed mid-run costs one warning and the
-  metrics are computed in this process, the same bytes; Ctrl-C kills the child.
+  (the trace, whose rows the child writes, metrics JSON but its trace path, metrics CSV,
+  deviation CSV, the matched chart, the printed table), and those are what ``evaluate`` of the
+  trace file gives afterwards;
+* a child that cannot start, fails at once, is killed mid-run, fails writing the trace or says
+  it wrote other than it did costs one warning, and the trace and the metrics are written by
+  this process, the same bytes; Ctrl-C kills the child and leaves no file.
 """
 
 from __future__ import annotations
@@ -29,11 +32,12 @@ from rink_sim.analysis.metrics import _frames, evaluate_trace
 from rink_sim.analysis.metrics_io import format_table
 from rink_sim.cli.main import main
 from rink_sim.runs import metricproc
-from rink_sim.runs.metricproc import MetricsProcess, decode_values, frame_values
+from rink_sim.runs.metricproc import MetricsProcess, numbers_values
 from rink_sim.runs.runner import RunOutputs, run_scene
 from rink_sim.sim.scene import load_scene
 from rink_sim.sim.simulation import Simulation
-from rink_sim.sim.trace import trace_from_frames
+from rink_sim.sim.trace import TraceWriter, read_trace, trace_from_frames
+from rink_sim.sim.trace_rows import frame_numbers
 
 pytestmark = pytest.mark.skipif(not metricproc.supported(), reason="POSIX only")
 
@@ -58,7 +62,7 @@ def test_short_runs_stay_in_one_process(tmp_path, monkeypatch):
     assert (tmp_path / "t.metrics.json").exists()
 
 
-def test_frame_values_are_the_trace_numbers():
+def test_numbers_values_are_the_trace_numbers():
     scene = load_scene("finland")
     frames = list(Simulation(scene, duration=1.0))
     # an absent attacker, a -0.0 and a half-known attacker in one frame
@@ -69,12 +73,12 @@ def test_frame_values_are_the_trace_numbers():
     pos[0, 1] = -0.0
     cent[1, 0] = -0.0
     frames[3] = replace(fr, att_pos=att, def_pos=pos, command=replace(fr.command, cent=cent))
-    got = [frame_values(f, tuple(scene.attacker_ids)) for f in frames]
+    ids = tuple(scene.attacker_ids)
+    got = [(frame_numbers(f), len(f.defender_ids)) for f in frames]
     fr_ = _frames(trace_from_frames(frames), scene)
-    m = len(scene.attacker_ids)
-    for k, (frame, holder, n, raw) in enumerate(got):
-        t, att, d, puck, cent = decode_values(raw, m, n)
-        assert frame == fr_.frames[k] and holder == fr_.holder[k]
+    for k, (num, n) in enumerate(got):
+        holder, t, att, d, puck, cent = numbers_values(num, ids, n)
+        assert num.frame == fr_.frames[k] and holder == fr_.holder[k]
         for a, b in ((t, fr_.t[k]), (att, fr_.att[k]), (d, fr_.defenders[k]),
                      (puck, fr_.puck[k]), (cent, fr_.cent[k])):
             assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
@@ -87,7 +91,8 @@ def run(tmp: Path, scene: str, *extra: str, capsys) -> dict[str, bytes]:
                  *extra])
     assert code == 0
     out = capsys.readouterr().out
-    files = {p.name: p.read_bytes() for p in sorted(tmp.iterdir()) if "trace" not in p.name}
+    files = {p.name: p.read_bytes() for p in sorted(tmp.iterdir())
+             if "trace" not in p.name or p.name == "t.trace.csv"}
     doc = json.loads(files["t.metrics.json"])
     doc.pop("trace")
     files["t.metrics.json"] = json.dumps(doc, sort_keys=True).encode()
@@ -122,8 +127,8 @@ def test_same_bytes_as_one_process_power_play(tmp_path, capsys):
     assert (tmp_path / "two" / "t.matched.png").exists()  # drawn by the child, same bytes
 
 
-def test_the_metrics_process_did_the_grid_terms(tmp_path, monkeypatch):
-    """Not a silent fallback: the run's grid terms come from the child."""
+def test_the_metrics_process_did_the_grid_terms_and_the_trace(tmp_path, monkeypatch):
+    """Not a silent fallback: the run's grid terms and the trace's rows come from the child."""
     got = {}
     real_finish = MetricsProcess.finish
 
@@ -137,9 +142,16 @@ def test_the_metrics_process_did_the_grid_terms(tmp_path, monkeypatch):
     monkeypatch.setattr(MetricsProcess, "finish", finish)
     monkeypatch.setattr(metrics_mod, "evaluate", no_evaluate)
     monkeypatch.setattr(deviation_mod, "write_deviation", no_evaluate)
+
+    def no_rows(*args, **kwargs):
+        raise AssertionError("the parent wrote trace rows")
+
+    monkeypatch.setattr(TraceWriter, "write_numbers", no_rows)
     monkeypatch.setattr(metricproc, "BATCH", 8)  # 31 frames: three batches and a remainder
     assert main(["run", "--scene", "finland", "--no-video", "-q", "--duration", "1",
                  "--trace", str(tmp_path / "t.trace.csv")]) == 0
+    rows = read_trace(tmp_path / "t.trace.csv").columns["frame"]
+    assert len(rows) == 31 * 10 and np.array_equal(np.unique(rows), np.arange(31))  # 5 + 5 a frame
     pre = got["pre"]
     assert pre is not None and len(pre.grid.frames) == 31
     assert np.array_equal(pre.per_frame["frame"], np.arange(31.0))
@@ -147,7 +159,8 @@ def test_the_metrics_process_did_the_grid_terms(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("how", ["no start", "fails at once", "killed mid-run",
-                                 "killed between batches", "fails at the end"])
+                                 "killed between batches", "fails at the end",
+                                 "trace not writable", "trace miscounted", "trace short"])
 def test_a_failing_child_falls_back(tmp_path, capsys, caplog, monkeypatch, how):
     if how == "no start":
         def refuse(*args, **kwargs):
@@ -157,49 +170,94 @@ def test_a_failing_child_falls_back(tmp_path, capsys, caplog, monkeypatch, how):
     elif how == "fails at once":
         monkeypatch.setattr(MetricsProcess, "WORKER", "rink_sim.no_such_module")
     elif how == "fails at the end":  # an answer for other frames: not used
-        real_send = MetricsProcess.send
+        real_send = MetricsProcess.send_numbers
 
-        def send(self, fr):
-            real_send(self, fr)
-            if fr.frame == 3:
+        def send(self, num, n):
+            ok = real_send(self, num, n)
+            if num.frame == 3:
                 self._sent.append(-1)
+            return ok
 
-        monkeypatch.setattr(MetricsProcess, "send", send)
+        monkeypatch.setattr(MetricsProcess, "send_numbers", send)
+    elif how == "trace not writable":  # the child cannot open the file it is told to append to
+        real_write = MetricsProcess.write_trace
+        monkeypatch.setattr(MetricsProcess, "write_trace",
+                            lambda self, tmp, ids: real_write(self, tmp_path / "gone", ids))
+    elif how in ("trace miscounted", "trace short"):  # it says it wrote other than the file holds
+        real_end = MetricsProcess.end
+
+        def end(self):
+            done = real_end(self)
+            if done is None:
+                return None
+            if how == "trace short":
+                return metricproc.TraceDone(done.frames, done.size - 1)
+            return metricproc.TraceDone(done.frames - 1, done.size)
+
+        monkeypatch.setattr(MetricsProcess, "end", end)
     else:
         if how == "killed between batches":
             monkeypatch.setattr(metricproc, "BATCH", 4)
-        real_send = MetricsProcess.send
+        real_send = MetricsProcess.send_numbers
 
-        def send(self, fr):
-            if fr.frame == 10 and self.pid is not None:
+        def send(self, num, n):
+            if num.frame == 10 and self.pid is not None:
                 os.kill(self.pid, signal.SIGKILL)
-            real_send(self, fr)
+            return real_send(self, num, n)
 
-        monkeypatch.setattr(MetricsProcess, "send", send)
+        monkeypatch.setattr(MetricsProcess, "send_numbers", send)
     with caplog.at_level(logging.WARNING, logger="rink_sim.runs.metricproc"):
         two = run(tmp_path / "two", "finland", "--duration", "1", capsys=capsys)
     warned = [r.getMessage() for r in caplog.records if r.name == "rink_sim.runs.metricproc"]
     assert len(warned) == 1 and "computing the metrics in this process" in warned[0]
     one = run(tmp_path / "one", "finland", "--duration", "1", "--one-process", capsys=capsys)
     assert two == one
+    assert not (tmp_path / "gone").exists()
 
 
-def test_ctrl_c_kills_the_child(tmp_path):
+@pytest.mark.parametrize("child_trace", [False, True], ids=["trace here", "trace in the child"])
+def test_ctrl_c_kills_the_child(tmp_path, child_trace):
     scene = load_scene("finland")
     pids = []
 
     def observe(fr):
-        mp.send(fr)
+        if not child_trace:
+            mp.send(fr)
         if fr.frame == 5:
             pids.append(mp.pid)
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt), MetricsProcess(scene, Params()) as mp:
         run_scene(scene, RunOutputs(trace=tmp_path / "t.trace.csv"), duration=1.0,
-                  progress=False, observe=observe)
+                  progress=False, observe=observe,
+                  trace_writer=mp.trace_writer if child_trace else None)
     assert pids and pids[0] is not None
     with pytest.raises(ChildProcessError):  # reaped: not running, not a zombie
         os.waitpid(pids[0], os.WNOHANG)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failing_child_trace_leaves_no_file(tmp_path, monkeypatch):
+    """The child fails mid-run and this process, writing the rows again, finds the disk full:
+    the run fails and leaves neither the trace nor its temporary file."""
+    from rink_sim.errors import OutputError
+
+    scene = load_scene("finland")
+    real_send = MetricsProcess.send_numbers
+
+    def send(self, num, n):
+        if num.frame == 10 and self.pid is not None:
+            os.kill(self.pid, signal.SIGKILL)
+        return real_send(self, num, n)
+
+    def full(self, *args, **kwargs):
+        raise OutputError("trace 't.trace.csv': the disk is full")
+
+    monkeypatch.setattr(MetricsProcess, "send_numbers", send)
+    monkeypatch.setattr(TraceWriter, "write_numbers", full)
+    with pytest.raises(OutputError), MetricsProcess(scene, Params()) as mp:
+        run_scene(scene, RunOutputs(trace=tmp_path / "t.trace.csv"), duration=1.0,
+                  progress=False, trace_writer=mp.trace_writer)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -264,3 +322,43 @@ def test_blas_threads_limits_the_blas_inside_the_block_only():
             assert counts() == [1] * len(outer)
         assert counts() == outer
     assert counts() == before
+
+
+def test_the_child_writes_ids_that_need_quoting_as_the_csv_module_does(tmp_path):
+    """An id with a comma or a quote takes the csv module's writer, in the child as here."""
+    scene = load_scene("finland")
+    ids = list(scene.attacker_ids)
+    ids[0], ids[1] = 'A,"1"', "A\u00e92"
+    rename = dict(zip(scene.attacker_ids, ids, strict=True))
+    scene = replace(scene, attacker_ids=tuple(ids),
+                    puck_holder=[None if h is None else rename[h] for h in scene.puck_holder])
+    frames = list(Simulation(scene, duration=0.5))
+    with TraceWriter(tmp_path / "here.trace.csv") as w:
+        for fr in frames:
+            w.write(fr)
+    with MetricsProcess(scene, Params()) as mp:
+        trace = mp.trace_writer(tmp_path / "child.trace.csv")
+        with trace:
+            for fr in frames:
+                trace.write(fr)
+            assert trace.delegated
+        assert trace.delegated and mp.failed is None  # the child wrote them, and said so
+    assert (tmp_path / "child.trace.csv").read_bytes() == (tmp_path / "here.trace.csv").read_bytes()
+    assert b'"A,""1"""' in (tmp_path / "here.trace.csv").read_bytes()
+
+
+def test_frames_of_other_players_are_written_here(tmp_path, caplog):
+    scene = load_scene("finland")
+    frames = list(Simulation(scene, duration=0.3))
+    other = replace(frames[-1], defender_ids=tuple(f"X{i}" for i in range(5)))
+    with TraceWriter(tmp_path / "here.trace.csv") as w:
+        for fr in [*frames, other]:
+            w.write(fr)
+    with caplog.at_level(logging.WARNING, logger="rink_sim.runs.metricproc"), \
+            MetricsProcess(scene, Params()) as mp:
+        with mp.trace_writer(tmp_path / "child.trace.csv") as trace:
+            for fr in [*frames, other]:
+                trace.write(fr)
+        assert not trace.delegated and mp.failed is not None
+    assert "changed players" in caplog.text
+    assert (tmp_path / "child.trace.csv").read_bytes() == (tmp_path / "here.trace.csv").read_bytes()
