@@ -76,9 +76,10 @@ def add_parsers(sub: Any) -> None:
     )
     sp.add_argument("--no-video", action="store_true", help="skip the MP4 (headless, fastest)")
     sp.add_argument("--one-process", action="store_true",
-                    help="draw the video (headless: compute the metrics) in this process "
-                    "instead of a second one (the same files; the second process is faster on "
-                    "idle cores, this on a machine whose cores are busy with other work)")
+                    help="draw the video (headless: write the trace's rows and compute the "
+                    "metrics) in this process instead of a second one (the same files; the "
+                    "second process is faster on idle cores, this on a machine whose cores are "
+                    "busy with other work)")
     sp.add_argument(
         "--snapshot",
         type=nonneg_float("--snapshot"),
@@ -262,13 +263,14 @@ def cmd_run(args: argparse.Namespace) -> int:
                draw_process=False if args.one_process else None)
     with contextlib.ExitStack() as stack:
         proc = None
-        if video is None and not args.no_metrics and not args.one_process:
+        if video is None and not args.one_process:
             from rink_sim.runs.metricproc import MetricsProcess, blas_threads, worthwhile
             from rink_sim.sim.simulation import frames_of
 
-            # the grid terms in a second process while it simulates
+            # the trace's rows and the metrics in a second process while it simulates
             if worthwhile(frames_of(scene, args.duration)):
-                proc = stack.enter_context(MetricsProcess(scene, params))
+                proc = stack.enter_context(MetricsProcess(scene, params,
+                                                          measure=not args.no_metrics))
         with blas_threads(1) if proc is not None else contextlib.nullcontext():
             # the child measures every frame and writes the trace's rows
             res = run_scene(scene, outputs,

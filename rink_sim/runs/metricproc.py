@@ -18,9 +18,10 @@ matched chart drawn (PNG and SVG bytes), so only the files are left to write
 
 Failures never hang and never change a number: a child that cannot start, dies or fails is
 reported in one warning line and the trace's rows and the metrics are written in this process
-instead (the same bytes, just later); the caller also discards the child's answer unless it is for exactly the
-trace's frames and parameters. The child runs in its own process group (a Ctrl-C reaches only
-this process, which kills it) and is started with ``posix_spawn``/``vfork`` (no ``fork()``).
+instead (the same bytes, just later); the caller also discards the child's answer unless it is
+for exactly the trace's frames and parameters. With ``measure`` False (a ``--no-metrics``
+run) the child only writes the trace's rows. The child runs in its own process group (a
+Ctrl-C reaches only this process, which kills it) and is started with ``posix_spawn``/``vfork`` (no ``fork()``).
 """
 
 from __future__ import annotations
@@ -158,8 +159,10 @@ class MetricsProcess:
     WORKER = "rink_sim.runs.metricworker"
     """The child's module (``python -m``)."""
 
-    def __init__(self, scene: Scene, params: Params) -> None:
+    def __init__(self, scene: Scene, params: Params, measure: bool = True) -> None:
         self.scene = scene
+        self.measure = measure
+        """False: the child only writes the trace's rows (a ``--no-metrics`` run)"""
         # the parameters as the sidecar will hold them (JSON), which evaluate reads back
         self.params = json.loads(json.dumps(params.to_dict()))
         self.attacker_ids = tuple(scene.attacker_ids)
@@ -187,7 +190,8 @@ class MetricsProcess:
 
         try:
             setup = pickle.dumps({"scene": self.scene, "params": self.params,
-                                  "chart": self.scene.defenders_real is not None},
+                                  "chart": self.scene.defenders_real is not None,
+                                  "measure": self.measure},
                                  protocol=pickle.HIGHEST_PROTOCOL)
             self._feed = feed = FrameFeed(capacity=max(16 << 20, 4 * len(setup)))
             self._log = tempfile.TemporaryFile()
@@ -291,7 +295,7 @@ class MetricsProcess:
         if self.failed is not None:
             return None
         self.end()
-        if self.failed is not None:
+        if self.failed is not None or not self.measure:
             return None
         got = self._answer()
         return got if isinstance(got, Precomputed) else None
@@ -333,7 +337,8 @@ class MetricsProcess:
 
     def _fail(self, why: str) -> None:
         self.failed = why
-        logger.warning("%s; computing the metrics in this process", why)
+        logger.warning("%s; %s in this process", why,
+                       "computing the metrics" if self.measure else "writing the trace")
         self._stop()
 
     def _stop(self) -> None:

@@ -31,82 +31,120 @@ from typing import Any, BinaryIO
 
 def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO) -> None:
     """Every metric of the frames of the feed, batch after batch as they come, then (with real
-    defenders) the matched chart, each written to ``out`` as soon as it is ready."""
-    import math
-
-    import numpy as np
-
-    from controllers.density import DensityGrid
-    from controllers.params import Params
-    from rink_sim.analysis.deviation import deviation_csv_rows, deviation_rows, deviations
-    from rink_sim.analysis.frame_measures import join, measure, summarise
-    from rink_sim.analysis.frame_terms import CoverageFrames, kernel
-    from rink_sim.analysis.grid_pass import GridPass, coverage_inputs
-    from rink_sim.analysis.metrics_io import metrics_csv_rows
+    defenders) the matched chart, each written to ``out`` as soon as it is ready; with the
+    set-up's ``measure`` False only the trace's rows."""
     from rink_sim.render.feed import read_feed
-    from rink_sim.runs.metricproc import MatchedChart, Precomputed, TraceDone, numbers_values
+    from rink_sim.runs.metricproc import TraceDone
 
     batches = read_feed(ring, ctrl, ack)
     setup: dict[str, Any] = next(batches)
-    scene, prm = setup["scene"], Params.from_dict(setup["params"])
-    chart = bool(setup["chart"])
-    jit = kernel()  # numba and the cached kernel load now, while the parent simulates
-    if chart:
-        from rink_sim.analysis.charts import _matplotlib
-
-        _matplotlib()
-    geom = scene.rink.density_geometry(prm)
-    gp = GridPass(CoverageFrames(DensityGrid(scene.rink.outline, prm, geom), geom), jit)
-    vel = np.nan_to_num(scene.attacker_velocities(), nan=0.0)
-    real = scene.defenders_real
-    ids = tuple(scene.attacker_ids)
-    blocks, csv_parts, dev_parts, devs = [], [], [], []
+    meter = Meter(setup) if setup.get("measure", True) else None
     trace: TraceRows | None = None
+    ids = tuple(setup["scene"].attacker_ids)
     for msg in batches:
         if isinstance(msg, tuple):  # ("trace", temporary file, defender ids)
             trace = TraceRows(msg[1], ids, msg[2])
             continue
         if trace is not None:
             trace.add(msg)
-        values = [numbers_values(num, ids, n) for num, n in msg]
-        frames = np.array([num.frame for num, _ in msg], dtype=int)
+        if meter is not None:
+            meter.add(msg)
+    if trace is not None:  # first: the parent publishes the trace while the rest is computed
+        _send(out, TraceDone(*trace.close()))
+    if meter is not None:
+        meter.answer(out)
+
+
+class Meter:
+    """The metrics of the batches :meth:`add` is handed (the set-up's scene and parameters)."""
+
+    def __init__(self, setup: dict[str, Any]) -> None:
+        import numpy as np
+
+        from controllers.density import DensityGrid
+        from controllers.params import Params
+        from rink_sim.analysis.frame_terms import CoverageFrames, kernel
+        from rink_sim.analysis.grid_pass import GridPass
+
+        self.setup = setup
+        self.scene, self.prm = setup["scene"], Params.from_dict(setup["params"])
+        self.chart = bool(setup["chart"])
+        jit = kernel()  # numba and the cached kernel load now, while the parent simulates
+        if self.chart:
+            from rink_sim.analysis.charts import _matplotlib
+
+            _matplotlib()
+        self.geom = geom = self.scene.rink.density_geometry(self.prm)
+        self.gp = GridPass(CoverageFrames(DensityGrid(self.scene.rink.outline, self.prm, geom),
+                                          geom), jit)
+        self.vel = np.nan_to_num(self.scene.attacker_velocities(), nan=0.0)
+        self.ids = tuple(self.scene.attacker_ids)
+        self.blocks: list[Any] = []
+        self.csv_parts: list[str] = []
+        self.dev_parts: list[str] = []
+        self.devs: list[Any] = []
+
+    def add(self, batch: list[Any]) -> None:
+        import numpy as np
+
+        from rink_sim.analysis.deviation import deviation_csv_rows, deviations
+        from rink_sim.analysis.frame_measures import measure
+        from rink_sim.analysis.grid_pass import coverage_inputs
+        from rink_sim.analysis.metrics_io import metrics_csv_rows
+        from rink_sim.runs.metricproc import numbers_values
+
+        gp, prm, real = self.gp, self.prm, self.scene.defenders_real
+        values = [numbers_values(num, self.ids, n) for num, n in batch]
+        frames = np.array([num.frame for num, _ in batch], dtype=int)
         holder = np.array([v[0] for v in values], dtype=np.intp)
         for frame, (h, _, att, d, puck, cent) in zip(frames.tolist(), values, strict=True):
-            gp.add(frame, coverage_inputs(att, h, d, puck, vel[frame], prm.puck_in_flight),
+            gp.add(frame, coverage_inputs(att, h, d, puck, self.vel[frame], prm.puck_in_flight),
                    cent)
         t = np.array([v[1] for v in values], float)
         defenders = np.stack([v[3] for v in values])
-        block = measure(frames, t, np.stack([v[2] for v in values]), holder, defenders, geom,
-                        real[frames] if real is not None else None)
-        block.out["coverage_cost"][:] = gp.cost[-len(msg):]
-        block.out["house_protection"][:] = gp.prot[-len(msg):]
-        blocks.append(block)
-        csv_parts.append(metrics_csv_rows(block.out))
+        block = measure(frames, t, np.stack([v[2] for v in values]), holder, defenders,
+                        self.geom, real[frames] if real is not None else None)
+        block.out["coverage_cost"][:] = gp.cost[-len(batch):]
+        block.out["house_protection"][:] = gp.prot[-len(batch):]
+        self.blocks.append(block)
+        self.csv_parts.append(metrics_csv_rows(block.out))
         if real is not None:
             dev = deviations(defenders, real[frames])
-            devs.append(dev)
-            dev_parts.append(deviation_csv_rows(frames, t, dev))
-    if trace is not None:  # first: the parent publishes the trace while the rest is computed
-        _send(out, TraceDone(*trace.close()))
-    if not blocks:
-        raise ValueError("the stream ended without a frame")
-    grid = gp.result()
-    per_frame, summary, per_attacker = summarise(join(blocks), grid, math.nan,
-                                                 tuple(scene.attacker_ids))
-    deviation = None
-    if real is not None:
-        deviation = ("".join(dev_parts),
-                     deviation_rows(scene.defender_ids, per_frame["t"], np.concatenate(devs)))
-    _send(out, Precomputed(grid, setup["params"], per_frame, summary, per_attacker,
-                           "".join(csv_parts), deviation))
-    if not chart:
-        return
-    from rink_sim.analysis.charts import render_chart
-    from rink_sim.analysis.metrics_io import matched_panel
+            self.devs.append(dev)
+            self.dev_parts.append(deviation_csv_rows(frames, t, dev))
 
-    t_all, matched = per_frame["t"], per_frame["matched_distance"]
-    panel = matched_panel(t_all, matched, scene.name, prm.p)
-    _send(out, MatchedChart(t_all, matched, render_chart(panel) if panel is not None else None))
+    def answer(self, out: BinaryIO) -> None:
+        """:class:`~rink_sim.runs.metricproc.Precomputed`, then (with real defenders) the
+        :class:`~rink_sim.runs.metricproc.MatchedChart`, each sent as soon as it is ready."""
+        import math
+
+        import numpy as np
+
+        from rink_sim.analysis.deviation import deviation_rows
+        from rink_sim.analysis.frame_measures import join, summarise
+        from rink_sim.runs.metricproc import MatchedChart, Precomputed
+
+        if not self.blocks:
+            raise ValueError("the stream ended without a frame")
+        scene = self.scene
+        grid = self.gp.result()
+        per_frame, summary, per_attacker = summarise(join(self.blocks), grid, math.nan, self.ids)
+        deviation = None
+        if scene.defenders_real is not None:
+            deviation = ("".join(self.dev_parts),
+                         deviation_rows(scene.defender_ids, per_frame["t"],
+                                        np.concatenate(self.devs)))
+        _send(out, Precomputed(grid, self.setup["params"], per_frame, summary, per_attacker,
+                               "".join(self.csv_parts), deviation))
+        if not self.chart:
+            return
+        from rink_sim.analysis.charts import render_chart
+        from rink_sim.analysis.metrics_io import matched_panel
+
+        t_all, matched = per_frame["t"], per_frame["matched_distance"]
+        panel = matched_panel(t_all, matched, scene.name, self.prm.p)
+        _send(out, MatchedChart(t_all, matched,
+                                render_chart(panel) if panel is not None else None))
 
 
 class TraceRows:

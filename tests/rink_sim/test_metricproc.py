@@ -362,3 +362,49 @@ def test_frames_of_other_players_are_written_here(tmp_path, caplog):
         assert not trace.delegated and mp.failed is not None
     assert "changed players" in caplog.text
     assert (tmp_path / "child.trace.csv").read_bytes() == (tmp_path / "here.trace.csv").read_bytes()
+
+
+def test_a_no_metrics_run_has_the_child_write_the_trace(tmp_path, monkeypatch):
+    """``--no-metrics``: the child only writes the trace's rows (the same bytes), measures
+    nothing, and the run writes no metrics file."""
+    def no_rows(*args, **kwargs):
+        raise AssertionError("the parent wrote trace rows")
+
+    started = []
+    real_enter = MetricsProcess.__enter__
+
+    def enter(self):
+        started.append(self.measure)
+        return real_enter(self)
+
+    monkeypatch.setattr(MetricsProcess, "__enter__", enter)
+    with monkeypatch.context() as m:
+        m.setattr(TraceWriter, "write_numbers", no_rows)
+        assert main(["run", "--scene", "finland", "--no-video", "-q", "--duration", "1",
+                     "--no-metrics", "--trace", str(tmp_path / "child.trace.csv")]) == 0
+    assert started == [False]
+    assert main(["run", "--scene", "finland", "--no-video", "-q", "--duration", "1",
+                 "--no-metrics", "--one-process", "--trace", str(tmp_path / "here.trace.csv")]) == 0
+    assert started == [False]  # --one-process: no child
+    assert (tmp_path / "child.trace.csv").read_bytes() == (tmp_path / "here.trace.csv").read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "child.trace.csv", "child.trace.meta.json", "here.trace.csv", "here.trace.meta.json"]
+
+
+def test_a_no_metrics_child_killed_mid_run_falls_back(tmp_path, caplog, monkeypatch):
+    real_send = MetricsProcess.send_numbers
+
+    def send(self, num, n):
+        if num.frame == 10 and self.pid is not None:
+            os.kill(self.pid, signal.SIGKILL)
+        return real_send(self, num, n)
+
+    monkeypatch.setattr(MetricsProcess, "send_numbers", send)
+    with caplog.at_level(logging.WARNING, logger="rink_sim.runs.metricproc"):
+        assert main(["run", "--scene", "finland", "--no-video", "-q", "--duration", "1",
+                     "--no-metrics", "--trace", str(tmp_path / "child.trace.csv")]) == 0
+    warned = [r.getMessage() for r in caplog.records if r.name == "rink_sim.runs.metricproc"]
+    assert len(warned) == 1 and warned[0].endswith("writing the trace in this process")
+    assert main(["run", "--scene", "finland", "--no-video", "-q", "--duration", "1",
+                 "--no-metrics", "--one-process", "--trace", str(tmp_path / "here.trace.csv")]) == 0
+    assert (tmp_path / "child.trace.csv").read_bytes() == (tmp_path / "here.trace.csv").read_bytes()
