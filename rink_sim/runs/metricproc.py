@@ -21,7 +21,8 @@ reported in one warning line and the trace's rows and the metrics are written in
 instead (the same bytes, just later); the caller also discards the child's answer unless it is
 for exactly the trace's frames and parameters. With ``measure`` False (a ``--no-metrics``
 run) the child only writes the trace's rows. The child runs in its own process group (a
-Ctrl-C reaches only this process, which kills it) and is started with ``posix_spawn``/``vfork`` (no ``fork()``).
+Ctrl-C reaches only this process, which kills it) and is started with
+``posix_spawn``/``vfork`` (no ``fork()``).
 """
 
 from __future__ import annotations
