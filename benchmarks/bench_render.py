@@ -174,7 +174,11 @@ def extract(rev: str, into: Path) -> Path:
 
 
 def _env(tree: Path) -> dict[str, str]:
-    return dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
+    """The environment of a run of ``tree``: bytecode cached, as after a user's first run (the
+    first timed run of each tree writes it; ``--repeat`` keeps the best)."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
 
 
 def measure_tree(tree: Path, seconds: float, width: int) -> dict[str, Any]:

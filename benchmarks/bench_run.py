@@ -7,7 +7,10 @@ commands as separate processes, interleaved, on the same machine in the same run
 ``PYTHONPATH`` pointing at one tree or the other. Each figure is the best of ``--repeat`` runs;
 wall seconds and CPU seconds (user + system of the process and its children, ffmpeg included)
 are both shown, because the machine is shared and CPU time moves less with other people's jobs.
-Every time is the whole process: interpreter start-up and imports included.
+Every time is the whole process: interpreter start-up and imports included. Each tree first
+runs the long scene once, untimed, as a user's first run would: Python writes the bytecode of
+every module (``PYTHONDONTWRITEBYTECODE`` is unset for the runs) and numba compiles its cached
+kernels, so the timed runs are the ones a user makes every day after that.
 
 Cases (issue 12):
 
@@ -59,7 +62,8 @@ class Timing:
 def run(tree: Path, args: list[str], stdout: Path | None = None) -> Timing:
     """One ``python -m rink_sim ARGS`` process with ``tree`` first on the path (its standard
     output into ``stdout`` when given)."""
-    env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # bytecode cached, as after a user's first run
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     with open(stdout or os.devnull, "w") as out:
@@ -136,6 +140,8 @@ def main() -> int:
         print(f"load average {os.getloadavg()[0]:.1f}; baseline {args.baseline}; "
               f"long scene {scene.name} ({play:.1f} s of play); best of {args.repeat}")
         head = ["run", "--no-video", "-q"]
+        for tree in (base, ROOT):  # untimed: bytecode and numba's caches, as after a first run
+            run(tree, [*head, "--scene", str(scene), "--trace", str(tmp / "warm.trace.csv")])
         cases = [
             ("finland headless", fin_play, [*head, "--scene", "finland"]),
             ("long headless", play, [*head, "--scene", str(scene)]),
