@@ -207,14 +207,16 @@ def choose_lam(parts: dict[str, Design], width: float, grid: Sequence[float] = L
                soft: float = 0.0) -> tuple[float, dict[str, float]]:
     """The ridge weight of ``grid`` with the lowest inner leave-one-game-out score (slots
     placed directly, no dynamics, on the held-out game's in-zone window frames); ``parts``: the
-    design of each training game. One game: the grid's middle value."""
+    design of each training game. A game without window frames is never held out (it has
+    nothing to score); fewer than two games to hold out, or to fit on: the grid's middle value."""
     games = sorted(parts)
-    if len(games) < 2:
+    held = [g for g in games if parts[g].win.any()]
+    if len(games) < 2 or not held:
         return float(grid[len(grid) // 2]), {}
     scores: dict[str, float] = {}
     for lam in grid:
         tot, cnt = 0.0, 0
-        for g in games:
+        for g in held:
             tr = [parts[h].part(parts[h].zone) for h in games if h != g]
             Phi, S, R, Alt, Dy = (np.concatenate([p[i] for p in tr]) for i in range(5))
             W, mu, sd = fit_arrays(Phi, S, R, width, lam, Alt=Alt, Dy=Dy, soft=soft)

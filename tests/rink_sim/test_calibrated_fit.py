@@ -141,3 +141,28 @@ def test_coach_deviations_per_power_play_by_hand():
     assert rows["K1"]["worst_t_s"] == pytest.approx(0.5)   # frame 5 of the power play, 10 fps
     table = dv.pp_table()
     assert "| g-p1-pp1 | 15 | 3.00 | 3.00 | K1 (5.00) | K1 5.0 m at 0.5 s |" in table
+
+
+def _design(seed: int, n: int, windows: bool):
+    from rink_sim.calibrate.fit import Design
+
+    rng = np.random.default_rng(seed)
+    Phi = np.column_stack([np.ones(n), rng.normal(size=(n, N_FEAT - 1))])
+    R = np.full((n, 6, 2), np.nan)
+    R[:, :4] = rng.uniform(0, 30, (n, 4, 2))
+    S = np.ones(n)
+    return Design(Phi, S, R, np.ones(n, bool), np.full(n, windows), Phi.copy(), np.zeros(n))
+
+
+def test_choose_lam_never_holds_out_a_game_without_window_frames():
+    """A training game with no in-zone window frames has nothing to score: it is fitted on but
+    never held out (it used to end the inner CV with a ValueError), and with no game to hold
+    out the grid's middle value is taken."""
+    from rink_sim.calibrate.fit import LAM_GRID, choose_lam
+
+    parts = {"a": _design(1, 120, True), "b": _design(2, 120, True), "c": _design(3, 120, False)}
+    lam, scores = choose_lam(parts, 30.0)
+    assert lam in LAM_GRID and sorted(scores) == sorted(f"{v:g}" for v in LAM_GRID)
+    assert all(np.isfinite(v) and v > 0 for v in scores.values())
+    none = {g: _design(i, 120, False) for i, g in enumerate("ab")}
+    assert choose_lam(none, 30.0) == (LAM_GRID[len(LAM_GRID) // 2], {})
