@@ -31,7 +31,7 @@ curve refitted) and the per-game fits. The in-sample score (fitted on every powe
 them; and each game fitted on itself) is printed as a lower reference: more data of the same kind
 cannot bring the held-out error below what the model reaches on the frames it was fitted on.
 
-Run: ``python tools/learning_curve.py /tmp/lead/bdc [--seeds 5] [--out docs/img/x.png]``
+Run: ``python tools/learning_curve.py renders/bdc [--seeds 5] [--out docs/img/x.png]``
 (scenes imported by ``import-bdc``; 400 s on the shared games with ``--seeds 8 --placed``;
 run it under ``nice -n 19``).
 """
