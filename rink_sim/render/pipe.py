@@ -1,29 +1,42 @@
-"""Writing frames into ffmpeg's stdin from the drawing thread, without a copy and without a thread.
+"""Writing frames into ffmpeg's stdin from the drawing thread, without a thread.
 
-A frame (a Pillow image) goes into the pipe straight from Pillow's memory (its ``raw`` encoder
-writes packed RGB rows to the file descriptor with the GIL released): no bytes object, no array.
-The writes happen on the thread that draws, so no second Python thread competes for the GIL — a
-feeder thread did, and every hand-over of the GIL stalled the simulation's next pymunk call by a
-scheduler time slice on a busy machine.
+On Linux a frame is packed once into RGB bytes (Pillow's ``raw`` encoder, as for a file) and
+handed to the pipe with ``vmsplice(2)``: the pipe takes references to those pages instead of a
+copy, and ffmpeg's read copies them out, so the kernel's copy of every frame into pipe pages (a
+third of the drawing process's cost of writing a frame) is gone. The bytes of a frame are kept
+until ffmpeg has read past them (the bytes handed over less the pipe's fill level,
+``FIONREAD``): pages the pipe still refers to are never freed, let alone reused, and
+:meth:`FramePipe.flush` waits for the pipe to be empty. Where ``vmsplice`` is missing or refused,
+or the stream is no pipe, each frame goes into the pipe straight from Pillow's memory (its
+``raw`` encoder writes packed RGB rows to the file descriptor with the GIL released). Either way
+ffmpeg reads the very same bytes, and the writes happen on the thread that draws, so no second
+Python thread competes for the GIL — a feeder thread did, and every hand-over of the GIL stalled
+the simulation's next pymunk call by a scheduler time slice on a busy machine.
 
-The writes never block: a frame is written in bands of rows, each only once the pipe has room for
-all of it (the pipe's fill level, ``FIONREAD``, against its size), and what does not fit yet
-waits in a backlog of at most :data:`BACKLOG` frames that the next frames' calls keep draining,
-so drawing and encoding overlap as they did with a feeder thread's queue. Only a full backlog
-(ffmpeg behind by that many frames) or the final flush waits, in short sleeps that a signal
-interrupts. Pillow's direct write does not resume a write cut short by a signal, so each band is
-written with SIGINT/SIGTERM/SIGHUP held back (:func:`rink_sim.interrupts.masked`); as the write
-cannot block, a Ctrl-C is delivered within one band however slow ffmpeg is. Where the pipe's size
-or fill level cannot be read (not Linux), each frame is packed into bytes and written by Python's
-file object, which retries after signals itself.
+The writes never block: a spliced frame goes in as far as the pipe has room
+(``SPLICE_F_NONBLOCK``); a written frame in bands of rows, each only once the pipe has room for
+all of it (the pipe's fill level against its size). What does not fit yet waits in a backlog of
+at most :data:`BACKLOG` frames that the next frames' calls keep draining, so drawing and
+encoding overlap as they did with a feeder thread's queue. Only a full backlog (ffmpeg behind by
+that many frames) or the final flush waits, in short sleeps that a signal interrupts. Pillow's
+direct write does not resume a write cut short by a signal, so each band is written with
+SIGINT/SIGTERM/SIGHUP held back (:func:`rink_sim.interrupts.masked`); as the write cannot block,
+a Ctrl-C is delivered within one band however slow ffmpeg is. Where the pipe's size or fill
+level cannot be read (not Linux), each frame is packed into bytes and written by Python's file
+object, which retries after signals itself.
 """
 
 from __future__ import annotations
 
 import array
 import contextlib
+import ctypes
+import errno
+import os
+import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from typing import IO
 
 from PIL import Image
@@ -47,19 +60,36 @@ BACKLOG = 4
 WAIT_S = 0.0005
 """How long the writer sleeps while the pipe has no room for the next band [s]."""
 
+SPLICE_F_NONBLOCK = 2
+"""``vmsplice`` flag (linux/splice.h): do not wait for room in the pipe."""
+
+Splicer = Callable[[int, bytes, int], int]
+"""``(fd, payload, offset)`` -> bytes of ``payload[offset:]`` the pipe took (0: no room)."""
+
 
 class FramePipe:
     """The write end of the pipe to ffmpeg (``stream``, a binary file object).
 
-    Images handed to :meth:`write_image` must not change until :meth:`flush` returns (the
-    renderer draws every frame on a new image).
+    ``splice``: hand frames over with ``vmsplice`` where the platform allows (None: where it
+    does; False: never, each frame written). Images handed to :meth:`write_image` must not
+    change until :meth:`flush` returns (the renderer draws every frame on a new image).
     """
 
-    def __init__(self, stream: IO[bytes]) -> None:
+    def __init__(self, stream: IO[bytes], splice: bool | None = None) -> None:
         self.stream = stream
         self.fd = stream.fileno()
         self.capacity = _grow(self.fd)
-        self._backlog: deque[tuple[Image.Image, int]] = deque()  # (frame, next row to write)
+        self._splicer = _vmsplice() if splice is not False and self.capacity is not None \
+            else None
+        # (frame, its packed bytes when spliced, the next row or byte to write)
+        self._backlog: deque[tuple[Image.Image, bytes | None, int]] = deque()
+        self._spliced: deque[tuple[int, bytes]] = deque()  # (bytes handed over with it, frame)
+        self._handed = 0  # bytes spliced so far
+
+    @property
+    def splicing(self) -> bool:
+        """Do frames go in with ``vmsplice`` (until it is refused)?"""
+        return self._splicer is not None
 
     def write_image(self, image: Image.Image) -> None:
         """Queue ``image`` (mode RGB) as packed RGB rows (ffmpeg's ``rawvideo rgb24``) and write
@@ -67,35 +97,139 @@ class FramePipe:
         if self.capacity is None:  # no fill level to wait on: Python's own write
             self.stream.write(image.tobytes())
             return
-        self._backlog.append((image, 0))
+        self._backlog.append((image, _pack(image) if self._splicer is not None else None, 0))
         self._drain(wait=len(self._backlog) > BACKLOG)
 
     def flush(self) -> None:
-        """Write every queued frame (waiting for ffmpeg as needed)."""
+        """Write every queued frame (waiting for ffmpeg as needed); with spliced frames, wait
+        until ffmpeg has read them all, so that their memory may be reused."""
         while self._backlog:
             self._drain(wait=True)
+        while self._spliced:
+            self._release()
+            if self._spliced:
+                time.sleep(WAIT_S)  # interruptible: a signal is handled here
 
     def _drain(self, wait: bool) -> None:
-        """Write bands of the oldest frames while the pipe has room; with ``wait``, until the
-        oldest frame is through."""
-        assert self.capacity is not None
+        """Write the oldest frames while the pipe has room; with ``wait``, until the oldest
+        frame is through."""
         while self._backlog:
-            image, y0 = self._backlog[0]
-            w, h = image.size
-            row = 3 * w
-            band = max(1, min(h - y0, self.capacity // row))  # rows: always fit an empty pipe
-            if self.capacity - _queued(self.fd) < band * row:
+            image, payload, at = self._backlog[0]
+            if payload is not None and self._splicer is not None:
+                done = self._splice(payload, at)
+                end = len(payload)
+            else:  # written (also a frame packed before vmsplice was refused)
+                payload = None
+                done, end = self._write_band(image, at), image.size[1]
+            if done is None:  # no room
                 if not wait:
                     return
                 time.sleep(WAIT_S)  # interruptible: a signal is handled here
                 continue
-            with masked():
-                _write_rows(image, self.fd, y0, y0 + band)
-            if y0 + band < h:
-                self._backlog[0] = (image, y0 + band)
+            if done < end:
+                self._backlog[0] = (image, payload, done)
             else:
                 self._backlog.popleft()
                 wait = wait and len(self._backlog) > BACKLOG
+
+    def _splice(self, payload: bytes, at: int) -> int | None:
+        """Hand ``payload[at:]`` to the pipe as far as it has room: the new offset, or None for
+        no room. ``vmsplice`` refused (no such call, not a pipe, not allowed) before any byte
+        went in switches the stream to writing, this frame included."""
+        assert self._splicer is not None
+        try:
+            n = self._splicer(self.fd, payload, at)
+        except OSError as e:
+            if self._handed or e.errno not in REFUSED:
+                raise
+            self._splicer = None
+            return 0
+        self._release()
+        if n <= 0:
+            return None
+        self._handed += n
+        if at + n == len(payload):
+            self._spliced.append((self._handed, payload))
+        return at + n
+
+    def _release(self) -> None:
+        """Let go of the spliced frames ffmpeg has read to their end."""
+        if not self._spliced:
+            return
+        read = self._handed - _queued(self.fd)  # this process is the pipe's only writer
+        while self._spliced and self._spliced[0][0] <= read:
+            self._spliced.popleft()
+
+    def _write_band(self, image: Image.Image, y0: int) -> int | None:
+        """Write the next band of rows of ``image`` from row ``y0``: the row after it, or None
+        while the pipe has no room for the band."""
+        assert self.capacity is not None
+        w, h = image.size
+        row = 3 * w
+        band = max(1, min(h - y0, self.capacity // row))  # rows: always fit an empty pipe
+        if self.capacity - _queued(self.fd) < band * row:
+            return None
+        with masked():
+            _write_rows(image, self.fd, y0, y0 + band)
+        return y0 + band
+
+
+REFUSED = frozenset(getattr(errno, name) for name in
+                    ("ENOSYS", "EINVAL", "EBADF", "EPERM", "EOPNOTSUPP", "EACCES")
+                    if hasattr(errno, name))
+"""``vmsplice`` errors that mean "not here" (rather than "ffmpeg has gone"): write instead."""
+
+
+class _IoVec(ctypes.Structure):
+    _fields_ = [("base", ctypes.c_void_p), ("len", ctypes.c_size_t)]
+
+
+def _vmsplice() -> Splicer | None:
+    """``vmsplice`` into a pipe without waiting, or None where there is none (not Linux)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        fn = ctypes.CDLL(None, use_errno=True).vmsplice
+    except (OSError, AttributeError):
+        return None
+    fn.argtypes = [ctypes.c_int, ctypes.POINTER(_IoVec), ctypes.c_size_t, ctypes.c_uint]
+    fn.restype = ctypes.c_ssize_t
+
+    def splice(fd: int, payload: bytes, at: int) -> int:
+        # the bytes object's own buffer (c_char_p shares it); it lives while it is referred to
+        base = ctypes.cast(ctypes.c_char_p(payload), ctypes.c_void_p).value
+        assert base is not None
+        iov = _IoVec(base + at, len(payload) - at)
+        while True:
+            n = int(fn(fd, ctypes.byref(iov), 1, SPLICE_F_NONBLOCK))
+            if n >= 0:
+                return n
+            err = ctypes.get_errno()
+            if err == errno.EAGAIN:
+                return 0
+            if err != errno.EINTR:
+                raise OSError(err, os.strerror(err))
+    return splice
+
+
+def _pack(image: Image.Image) -> bytes:
+    """``image`` (mode RGB) as packed RGB rows, in one piece (``tobytes`` without its join)."""
+    image.load()
+    w, h = image.size
+    encoder = Image._getencoder(image.mode, "raw", ("RGB", 0, 1))
+    try:
+        encoder.setimage(image.im, (0, 0, w, h))
+        chunks = []
+        while True:
+            _, code, data = encoder.encode(max(1, 3 * w * h))
+            chunks.append(data)
+            if code:
+                break
+    finally:
+        encoder.cleanup()
+    if code < 0:
+        raise OSError(f"packing a frame failed (Pillow encoder status {code})")
+    return chunks[0] if len(chunks) == 1 else b"".join(chunks)
 
 
 def _write_rows(image: Image.Image, fd: int, y0: int, y1: int) -> None:

@@ -52,7 +52,8 @@ class Mp4Writer:
     """Context manager writing an H.264 MP4 of ``size = (width, height)`` frames at ``fps``.
 
     ``append`` writes each frame into ffmpeg's stdin on the calling thread
-    (:class:`~rink_sim.render.pipe.FramePipe`: a Pillow image straight from its memory); ffmpeg
+    (:class:`~rink_sim.render.pipe.FramePipe`: a Pillow image packed once and spliced into the
+    pipe, or written straight from its memory); ffmpeg
     reads and encodes in its own process, so encoding overlaps with the drawing of the next
     frame.
 

@@ -1,9 +1,10 @@
 """The render speed work keeps every pixel: the heatmap's blend table against blending each pixel,
-the bounded house mask against the whole-half one, frames written from Pillow's memory against
-their bytes, and a stalled encoder that still lets a signal through."""
+the bounded house mask against the whole-half one, frames spliced into the pipe or written from
+Pillow's memory against their bytes, and a stalled encoder that still lets a signal through."""
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import os
 import signal
@@ -21,7 +22,7 @@ from controllers.params import Params
 from rink_sim.errors import ConfigError
 from rink_sim.render import style as st
 from rink_sim.render.geometry import density_layout
-from rink_sim.render.pipe import FramePipe
+from rink_sim.render.pipe import BACKLOG, FramePipe, _pack
 from rink_sim.render.renderer import Renderer, RenderOptions
 from rink_sim.render.rink import build_static_layers
 from rink_sim.render.video import Mp4Writer
@@ -103,31 +104,75 @@ def test_density_layout_is_the_density_grids_layout(preset, grid):
                                                            geom).layout
 
 
-def _received(chunks: list[Image.Image], capacity: int | None) -> str:
-    """SHA-1 of what a child process reads from a :class:`FramePipe` fed ``chunks``."""
+def _received(chunks: list[Image.Image], capacity: int | None, splice: bool | None = None,
+              refuse: bool = False) -> str:
+    """SHA-1 of what a child process reads from a :class:`FramePipe` fed ``chunks``; with
+    ``refuse``, every ``vmsplice`` fails as where it is not allowed."""
     child = subprocess.Popen([sys.executable, "-c", "import hashlib, sys; "
                               "print(hashlib.sha1(sys.stdin.buffer.read()).hexdigest())"],
                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)
     assert child.stdin is not None and child.stdout is not None
-    pipe = FramePipe(child.stdin)
+    pipe = FramePipe(child.stdin, splice=splice)
     if pipe.capacity is not None:
         pipe.capacity = capacity if capacity is not None else None
+    if refuse and pipe.splicing:
+        def refused(fd: int, payload: bytes, at: int) -> int:
+            raise OSError(errno.EPERM, "not allowed")
+        pipe._splicer = refused
     for im in chunks:
         pipe.write_image(im)
     pipe.flush()
+    assert not pipe._spliced  # every spliced frame was read before flush returned
     child.stdin.close()
     digest = child.stdout.read().decode().strip()
     child.wait()
     return digest
 
 
-@pytest.mark.parametrize("capacity", [1 << 20, 9000, None])
-def test_frames_go_through_the_pipe_byte_for_byte(capacity):
+def _frames(n: int, size: tuple[int, int] = (160, 90)) -> list[Image.Image]:
     rng = np.random.default_rng(1)
-    frames = [Image.fromarray(rng.integers(0, 256, (90, 160, 3), dtype=np.uint8), "RGB")
-              for _ in range(7)]
-    want = hashlib.sha1(b"".join(im.tobytes() for im in frames)).hexdigest()
-    assert _received(frames, capacity) == want
+    return [Image.fromarray(rng.integers(0, 256, (size[1], size[0], 3), dtype=np.uint8), "RGB")
+            for _ in range(n)]
+
+
+def _sha1(frames: list[Image.Image]) -> str:
+    return hashlib.sha1(b"".join(im.tobytes() for im in frames)).hexdigest()
+
+
+@pytest.mark.parametrize("splice", [None, False])
+@pytest.mark.parametrize("capacity", [1 << 20, 9000, None])
+def test_frames_go_through_the_pipe_byte_for_byte(capacity, splice):
+    frames = _frames(7)
+    assert _received(frames, capacity, splice) == _sha1(frames)
+
+
+def test_frames_larger_than_the_pipe_are_spliced_byte_for_byte():
+    """Frames of several times the pipe's size, more of them than the backlog holds: each goes
+    in over several calls, and every one is read whole."""
+    frames = _frames(BACKLOG + 4, (1280, 720))
+    assert _received(frames, 1 << 20) == _sha1(frames)
+
+
+def test_a_refused_vmsplice_writes_the_frames_instead():
+    frames = _frames(3)
+    assert _received(frames, 1 << 20, refuse=True) == _sha1(frames)
+
+
+def test_a_frame_packs_to_its_bytes():
+    for im in _frames(2, (161, 7)):
+        assert _pack(im) == im.tobytes()
+
+
+def test_frames_are_spliced_into_a_pipe_on_linux_only_when_asked():
+    r, w = os.pipe()
+    try:
+        with os.fdopen(w, "wb") as stream:
+            pipe = FramePipe(stream)
+            assert pipe.splicing == (sys.platform.startswith("linux")
+                                     and pipe.capacity is not None)
+            assert not FramePipe(stream, splice=False).splicing
+    finally:
+        os.close(r)
 
 
 @pytest.mark.skipif(not hasattr(signal, "setitimer"), reason="needs setitimer")
