@@ -9,6 +9,7 @@ that rink y points *up* on screen and the defended goal is on the left.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -36,11 +37,21 @@ class PixelTransform:
 
     def to_px(self, xy: np.ndarray) -> np.ndarray:
         """(..., 2) rink points [m] -> (..., 2) pixel coordinates (float)."""
+        # two operations on both columns at once instead of six on views: the same floats
+        # (s·x + x0 = x0 + s·x; (−s)·y + y0 = y0 − s·y exactly), a fraction of the calls for the
+        # handful of points a mark has
         q = np.asarray(xy, dtype=float)
-        out = np.empty_like(q)
-        out[..., 0] = self.x0 + self.scale * q[..., 0]
-        out[..., 1] = self.y0 - self.scale * q[..., 1]
+        out = q * self._gain
+        out += self._offset
         return out
+
+    @functools.cached_property
+    def _gain(self) -> np.ndarray:
+        return np.array([self.scale, -self.scale])
+
+    @functools.cached_property
+    def _offset(self) -> np.ndarray:
+        return np.array([self.x0, self.y0])
 
     def to_rink(self, px: np.ndarray) -> np.ndarray:
         """Inverse of :meth:`to_px`: (..., 2) pixel coordinates -> rink points [m]."""
@@ -168,29 +179,39 @@ def _clip(poly: list[Point], labels: list[int], n: Point, c: float, label: int
 
     ``labels[k]`` names the edge k -> k+1; the new edge along the clip line gets ``label``. Plain
     floats: the cells have a handful of vertices, where numpy's per-call overhead dominates.
+
+    Sutherland-Hodgman walks the edges k -> k+1 and emits vertex k when it is inside, then the
+    crossing point when the edge crosses the line. Between two crossings every vertex is on the
+    same side, so the walk here emits those runs as slices and computes only the crossings: the
+    same vertices, labels and floats, without a Python step per vertex.
     """
     k = len(poly)
     if k == 0:
         return poly, labels
     nx, ny = n
-    side = [px * nx + py * ny - c for px, py in poly]
-    if all(sd <= 0 for sd in side):
+    inside = [px * nx + py * ny - c <= 0 for px, py in poly]
+    if all(inside):
         return poly, labels
+    after = inside[1:] + inside[:1]
+    crossings = [i for i, (a, b) in enumerate(zip(inside, after, strict=True)) if a != b]
     out: list[Point] = []
     out_labels: list[int] = []
-    for i in range(k):
+    start = 0
+    for i in crossings:
+        if inside[i]:  # vertices start..i are all inside (none of start..i-1 crosses)
+            out.extend(poly[start:i + 1])
+            out_labels.extend(labels[start:i + 1])
         j = i + 1 if i + 1 < k else 0
-        si, sj = side[i], side[j]
-        a_in, b_in = si <= 0, sj <= 0
-        if a_in:
-            out.append(poly[i])
-            out_labels.append(labels[i])
-        if a_in != b_in:
-            t = si / (si - sj)
-            (ax, ay), (bx, by) = poly[i], poly[j]
-            out.append((ax + t * (bx - ax), ay + t * (by - ay)))
-            # leaving: the clip line starts here; entering: the cut edge continues
-            out_labels.append(label if a_in else labels[i])
+        (ax, ay), (bx, by) = poly[i], poly[j]
+        si, sj = ax * nx + ay * ny - c, bx * nx + by * ny - c
+        t = si / (si - sj)
+        out.append((ax + t * (bx - ax), ay + t * (by - ay)))
+        # leaving: the clip line starts here; entering: the cut edge continues
+        out_labels.append(label if inside[i] else labels[i])
+        start = i + 1
+    if start < k and inside[start]:  # the run after the last crossing
+        out.extend(poly[start:])
+        out_labels.extend(labels[start:])
     return out, out_labels
 
 

@@ -60,6 +60,11 @@ class HeatLayer:
         self._lut = np.array(st.phi_colormap(), dtype=np.uint8).ravel().tolist()
         self._alpha_lut = st.phi_alpha().tolist()
         self._tables: dict[int, tuple[Image.Image, np.ndarray, np.ndarray]] = {}
+        # a frame's table indices and colours are written into these (views of their first
+        # h·w entries), not into new arrays: no allocation, no fresh pages a frame
+        n = self.keep.width * self.keep.height
+        self._index = np.empty(n, dtype=np.intp)
+        self._rgbx = np.empty(n, dtype=np.uint32)
 
     def blend(self, background: Image.Image, level: Image.Image, keep: Image.Image) -> None:
         """Blend the colours of ``level`` (L, colormap index per pixel) over ``background`` in
@@ -82,7 +87,9 @@ class HeatLayer:
             peak = float(phi.max())
         if not peak > 0:
             return
-        idx = (np.clip(phi[::-1], 0.0, peak) * (255.0 / peak)).astype(np.uint8)
+        levels = np.clip(phi[::-1], 0.0, peak)
+        levels *= 255.0 / peak  # in place: the same floats as a new product
+        idx = levels.astype(np.uint8)
         # only the cells that show, plus one zero cell around them for the bilinear fade
         rows, cols = np.flatnonzero(idx.any(axis=1)), np.flatnonzero(idx.any(axis=0))
         r0, r1 = max(0, rows[0] - 1), min(idx.shape[0], rows[-1] + 2)
@@ -97,7 +104,10 @@ class HeatLayer:
         ox, oy = self.box[:2]
         level = np.asarray(big)
         where = codes[box[1] - oy:box[3] - oy, box[0] - ox:box[2] - ox]
-        rgbx = table.take(where + level, mode="clip")  # (h, w) packed R, G, B, X bytes
+        index = self._index[:level.size].reshape(level.shape)
+        np.add(where, level, out=index)
+        rgbx = self._rgbx[:level.size].reshape(level.shape)  # packed R, G, B, X bytes
+        table.take(index, mode="clip", out=rgbx)
         img.paste(Image.frombytes("RGB", big.size, rgbx, "raw", "RGBX"), box[:2])
 
     def _table(self, background: Image.Image) -> tuple[Image.Image, np.ndarray, np.ndarray]:

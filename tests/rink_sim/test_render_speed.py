@@ -20,8 +20,9 @@ from PIL import Image, ImageChops
 from controllers.density import DensityGrid
 from controllers.params import Params
 from rink_sim.errors import ConfigError
+from rink_sim.render import geometry
 from rink_sim.render import style as st
-from rink_sim.render.geometry import density_layout
+from rink_sim.render.geometry import PixelTransform, density_layout
 from rink_sim.render.pipe import BACKLOG, FramePipe, _pack
 from rink_sim.render.renderer import Renderer, RenderOptions
 from rink_sim.render.rink import build_static_layers
@@ -62,11 +63,14 @@ def test_heatmap_table_gives_the_pixels_of_blending_each_pixel(view):
     grid = DensityGrid(rink.outline, Params(), geom)
     rng = np.random.default_rng(3)
     background = r._background(False, False)
-    for k in range(4):
+    for k in range(5):  # boxes of every size one after the other: the reused buffers
         att = np.column_stack([rng.uniform(2, rink.half_x, 5), rng.uniform(2, rink.width - 2, 5)])
         phi = np.array(grid.phi(att, rng.normal(0, 2, (5, 2)), k % 5), dtype=float)
         if k == 3:  # NaN cells show as no density
             phi[::7, ::5] = np.nan
+        if k == 4:  # one cell: the smallest box
+            phi = np.zeros_like(phi)
+            phi[40, 60] = 1.0
         img = background.copy()
         r._heat.paste(img, phi, background)
         assert np.array_equal(np.asarray(img), blend_each_pixel(r, background, phi))
@@ -227,3 +231,55 @@ def test_a_wrong_image_is_refused_naming_the_frame(tmp_path: Path):
             w.append(Image.new("RGB", (64, 32)))
         with pytest.raises(ConfigError, match=r"frame 1 is a 64x48 L image"):
             w.append(Image.new("L", (64, 48)))
+
+
+def walk_each_vertex(poly, labels, n, c, label):
+    """Sutherland-Hodgman one vertex at a time (the clip's former code): the reference."""
+    k = len(poly)
+    if k == 0:
+        return poly, labels
+    nx, ny = n
+    side = [px * nx + py * ny - c for px, py in poly]
+    if all(sd <= 0 for sd in side):
+        return poly, labels
+    out, out_labels = [], []
+    for i in range(k):
+        j = i + 1 if i + 1 < k else 0
+        si, sj = side[i], side[j]
+        a_in, b_in = si <= 0, sj <= 0
+        if a_in:
+            out.append(poly[i])
+            out_labels.append(labels[i])
+        if a_in != b_in:
+            t = si / (si - sj)
+            (ax, ay), (bx, by) = poly[i], poly[j]
+            out.append((ax + t * (bx - ax), ay + t * (by - ay)))
+            out_labels.append(label if a_in else labels[i])
+    return out, out_labels
+
+
+def test_voronoi_clip_by_runs_is_the_walk_over_each_vertex():
+    """The same vertices, floats and labels, also with vertices on the line (integer grids)
+    and lines through no, one or every vertex."""
+    rng = np.random.default_rng(5)
+    outline = [tuple(p) for p in Rink.from_preset("paper").outline.tolist()]
+    square = [(0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0)]
+    for trial in range(3000):
+        poly = outline if trial % 3 == 0 else square if trial % 3 == 1 else \
+            [tuple(p) for p in np.round(rng.uniform(-5, 5, (rng.integers(1, 9), 2)), 0).tolist()]
+        labels = list(rng.integers(-1, 9, len(poly)).tolist())
+        n = tuple(np.round(rng.normal(0, 2, 2), int(rng.integers(0, 3))).tolist())
+        c = float(np.round(rng.normal(0, 20 if poly is outline else 3), int(rng.integers(0, 2))))
+        assert geometry._clip(poly, labels, n, c, 7) == walk_each_vertex(poly, labels, n, c, 7)
+
+
+def test_pixel_transform_is_its_formula_bit_for_bit():
+    rng = np.random.default_rng(6)
+    tf = PixelTransform(21.33, 13.7, 640.25)
+    q = rng.uniform(-70, 70, (50, 3, 2))
+    q[0, 0] = (0.0, -0.0)
+    want = np.empty_like(q)
+    want[..., 0] = tf.x0 + tf.scale * q[..., 0]
+    want[..., 1] = tf.y0 - tf.scale * q[..., 1]
+    assert tf.to_px(q).tobytes() == want.tobytes()
+    assert tf.to_px([1, 2]).tolist() == [tf.x0 + tf.scale, tf.y0 - 2 * tf.scale]
