@@ -33,6 +33,7 @@ import contextlib
 import ctypes
 import errno
 import os
+import select
 import sys
 import time
 from collections import deque
@@ -108,7 +109,7 @@ class FramePipe:
         while self._spliced:
             self._release()
             if self._spliced:
-                time.sleep(WAIT_S)  # interruptible: a signal is handled here
+                self._wait()
 
     def _drain(self, wait: bool) -> None:
         """Write the oldest frames while the pipe has room; with ``wait``, until the oldest
@@ -124,7 +125,7 @@ class FramePipe:
             if done is None:  # no room
                 if not wait:
                     return
-                time.sleep(WAIT_S)  # interruptible: a signal is handled here
+                self._wait()
                 continue
             if done < end:
                 self._backlog[0] = (image, payload, done)
@@ -151,6 +152,14 @@ class FramePipe:
         if at + n == len(payload):
             self._spliced.append((self._handed, payload))
         return at + n
+
+    def _wait(self) -> None:
+        """Sleep a moment for ffmpeg to read (interruptible: a signal is handled here); raise
+        :class:`BrokenPipeError` once nothing reads the pipe any more, which would otherwise
+        never drain."""
+        time.sleep(WAIT_S)
+        if _reader_gone(self.fd):
+            raise BrokenPipeError(errno.EPIPE, "nothing reads the pipe any more")
 
     def _release(self) -> None:
         """Let go of the spliced frames ffmpeg has read to their end."""
@@ -261,6 +270,13 @@ def _grow(fd: int) -> int | None:
     except OSError:
         return None
     return size if size > 0 else None
+
+
+def _reader_gone(fd: int) -> bool:
+    """Has the read end of the pipe ``fd`` been closed (``poll`` says POLLERR)?"""
+    poller = select.poll()
+    poller.register(fd, select.POLLOUT)
+    return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poller.poll(0))
 
 
 def _queued(fd: int) -> int:

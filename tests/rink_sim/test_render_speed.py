@@ -179,6 +179,25 @@ def test_frames_are_spliced_into_a_pipe_on_linux_only_when_asked():
         os.close(r)
 
 
+@pytest.mark.parametrize("splice", [None, False])
+def test_a_pipe_nobody_reads_any_more_fails_the_flush_instead_of_waiting(splice):
+    """ffmpeg gone with frames still in the pipe or waiting for room: flush raises (EPIPE)
+    rather than waiting for ever for the pipe to drain."""
+    read_fd, write_fd = os.pipe()
+    with os.fdopen(write_fd, "wb") as stream:
+        pipe = FramePipe(stream, splice=splice)
+        if pipe.capacity is None:
+            os.close(read_fd)
+            pytest.skip("the pipe's fill level cannot be read here")
+        for im in _frames(2, (640, 360)):  # 1.4 MB: no room for all of it in a 1 MB pipe
+            pipe.write_image(im)
+        os.close(read_fd)
+        start = time.perf_counter()
+        with pytest.raises(BrokenPipeError):
+            pipe.flush()
+        assert time.perf_counter() - start < 5
+
+
 @pytest.mark.skipif(not hasattr(signal, "setitimer"), reason="needs setitimer")
 def test_a_signal_gets_through_while_the_encoder_stalls():
     """Nobody reads the pipe: the writer waits for room, interruptibly, instead of blocking in a
