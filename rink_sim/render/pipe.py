@@ -2,28 +2,29 @@
 
 On Linux a frame is packed once into RGB bytes (Pillow's ``raw`` encoder, as for a file) and
 handed to the pipe with ``vmsplice(2)``: the pipe takes references to those pages instead of a
-copy, and ffmpeg's read copies them out, so the kernel's copy of every frame into pipe pages (a
-third of the drawing process's cost of writing a frame) is gone. The bytes of a frame are kept
-until ffmpeg has read past them (the bytes handed over less the pipe's fill level,
-``FIONREAD``): pages the pipe still refers to are never freed, let alone reused, and
-:meth:`FramePipe.flush` waits for the pipe to be empty. Where ``vmsplice`` is missing or refused,
-or the stream is no pipe, each frame goes into the pipe straight from Pillow's memory (its
-``raw`` encoder writes packed RGB rows to the file descriptor with the GIL released). Either way
-ffmpeg reads the very same bytes, and the writes happen on the thread that draws, so no second
-Python thread competes for the GIL — a feeder thread did, and every hand-over of the GIL stalled
-the simulation's next pymunk call by a scheduler time slice on a busy machine.
+copy, and ffmpeg's read copies them out, so the kernel's copy of every frame into pipe pages
+(~0.4 ms of system time for a 1280x720 frame, of the ~1 ms that writing it cost) is gone. The
+bytes of a frame are kept until ffmpeg has read past them (the bytes handed over less the pipe's
+fill level, ``FIONREAD``): pages the pipe still refers to are never freed, let alone reused, and
+:meth:`FramePipe.flush` waits for the pipe to be empty. Where ``vmsplice`` is missing or
+refused, each frame goes into the pipe straight from Pillow's memory (its ``raw`` encoder writes
+packed RGB rows to the file descriptor with the GIL released). Either way ffmpeg reads the very
+same bytes, and the writes happen on the thread that draws, so no second Python thread competes
+for the GIL -- a feeder thread did, and every hand-over of the GIL stalled the simulation's next
+pymunk call by a scheduler time slice on a busy machine.
 
 The writes never block: a spliced frame goes in as far as the pipe has room
 (``SPLICE_F_NONBLOCK``); a written frame in bands of rows, each only once the pipe has room for
 all of it (the pipe's fill level against its size). What does not fit yet waits in a backlog of
 at most :data:`BACKLOG` frames that the next frames' calls keep draining, so drawing and
 encoding overlap as they did with a feeder thread's queue. Only a full backlog (ffmpeg behind by
-that many frames) or the final flush waits, in short sleeps that a signal interrupts. Pillow's
-direct write does not resume a write cut short by a signal, so each band is written with
-SIGINT/SIGTERM/SIGHUP held back (:func:`rink_sim.interrupts.masked`); as the write cannot block,
-a Ctrl-C is delivered within one band however slow ffmpeg is. Where the pipe's size or fill
-level cannot be read (not Linux), each frame is packed into bytes and written by Python's file
-object, which retries after signals itself.
+that many frames) or the final flush waits, in short sleeps that a signal interrupts (and that
+end with :class:`BrokenPipeError` once nothing reads the pipe). Pillow's direct write does not
+resume a write cut short by a signal, so each band is written with SIGINT/SIGTERM/SIGHUP held
+back (:func:`rink_sim.interrupts.masked`); as the write cannot block, a Ctrl-C is delivered
+within one band however slow ffmpeg is. Where the pipe's size or fill level cannot be read (not
+Linux), each frame is packed into bytes and written by Python's file object, which retries after
+signals itself.
 """
 
 from __future__ import annotations
