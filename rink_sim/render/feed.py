@@ -137,6 +137,12 @@ class FrameFeed:
             return 0 if n <= tail else None
         return head if head + n <= tail else None  # wrapped: free [head, tail)
 
+    def backlog(self) -> int:
+        """Messages sent that the child has not taken yet (its acknowledgements read now).
+        Raises :class:`FeedClosed` when the child has gone."""
+        self._collect(wait=False)
+        return len(self._flight)
+
     def _collect(self, wait: bool) -> None:
         """Free what the child has taken; with ``wait``, wait until it takes something."""
         if wait:

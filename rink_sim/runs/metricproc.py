@@ -72,6 +72,10 @@ BATCH = 64
 """Frames handed to the child in one message: one pickle, one wake-up and one system call per
 batch rather than per frame; the child is at most this many frames behind at the end."""
 
+BEHIND = 2
+"""Messages the child may have waiting before this process writes a batch's trace rows itself
+(:meth:`MetricsProcess._flush`)."""
+
 
 def supported() -> bool:
     """Can this platform run the metrics process (POSIX file descriptors passed at spawn)?"""
@@ -174,6 +178,9 @@ class MetricsProcess:
         self._batch: list[tuple[FrameNumbers, int]] = []
         self._sent: list[int] = []
         self._trace = False  # the child writes the trace's rows (write_trace)
+        self._trace_ids: tuple[str, ...] = ()  # the trace's defenders (write_trace)
+        self.rows_here = 0
+        """Frames whose trace rows this process wrote for the child (:meth:`_flush`)."""
         self._ended = False  # the stream is ended (end)
 
     @property
@@ -250,21 +257,45 @@ class MetricsProcess:
             self._fail(self._died())
             return False
         self._trace = True
+        self._trace_ids = tuple(defender_ids)
         return True
 
     def _flush(self) -> bool:
-        """Hand the frames gathered to the child in one message; False when it has gone."""
+        """Hand the frames gathered to the child in one message; False when it has gone.
+
+        When the child writes the trace and is :data:`BEHIND` messages or more behind, this
+        process writes the batch's rows itself (the same functions) and hands the text over
+        with the numbers, for the child to append in its place: the two processes share the
+        formatting so that neither waits for the other at the end."""
         from rink_sim.render.feed import FeedClosed
 
         batch, self._batch = self._batch, []
         if not batch:
             return True
         try:
-            self._feed.send_object(batch)
+            text = None
+            if self._trace and self._feed.backlog() >= BEHIND:
+                text = self._rows(batch)
+                self.rows_here += len(batch) if text is not None else 0
+            self._feed.send_object(("frames", batch, text))
         except FeedClosed:
             self._fail(self._died())
             return False
         return True
+
+    def _rows(self, batch: list[tuple[FrameNumbers, int]]) -> str | None:
+        """The trace rows of ``batch`` as the child would write them (None when an id needs
+        the csv module's quoting: the child writes those)."""
+        from rink_sim.sim.trace_rows import numbers_text
+
+        att, dfd = self.attacker_ids, self._trace_ids
+        parts = []
+        for num, _ in batch:
+            text = numbers_text(num, att, dfd)
+            if text is None:
+                return None
+            parts.append(text)
+        return "".join(parts)
 
     def end(self) -> TraceDone | None:
         """End the stream (once): the child has every frame. Returns the child's

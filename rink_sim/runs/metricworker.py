@@ -42,13 +42,14 @@ def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO) -> None:
     trace: TraceRows | None = None
     ids = tuple(setup["scene"].attacker_ids)
     for msg in batches:
-        if isinstance(msg, tuple):  # ("trace", temporary file, defender ids)
+        if msg[0] == "trace":  # ("trace", temporary file, defender ids)
             trace = TraceRows(msg[1], ids, msg[2])
             continue
+        _, batch, text = msg  # ("frames", [(numbers, defenders)...], their rows or None)
         if trace is not None:
-            trace.add(msg)
+            trace.add(batch, text)
         if meter is not None:
-            meter.add(msg)
+            meter.add(batch)
     if trace is not None:  # first: the parent publishes the trace while the rest is computed
         _send(out, TraceDone(*trace.close()))
     if meter is not None:
@@ -161,7 +162,12 @@ class TraceRows:
         self.ids = (attacker_ids, defender_ids)
         self.frames = 0
 
-    def add(self, batch: list[Any]) -> None:
+    def add(self, batch: list[Any], text: str | None = None) -> None:
+        """Append the rows of ``batch``; ``text``: those rows as the parent wrote them."""
+        self.frames += len(batch)
+        if text is not None:
+            self.fh.write(text)
+            return
         from rink_sim.sim.trace_rows import numbers_rows, numbers_text
 
         att, dfd = self.ids
@@ -175,7 +181,6 @@ class TraceRows:
             else:
                 parts.append(text)
         self.fh.write("".join(parts))
-        self.frames += len(batch)
 
     def close(self) -> tuple[int, int]:
         """(frames written, the file's size) once every row is on the file."""
