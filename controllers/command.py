@@ -107,6 +107,25 @@ class State:
                 raise ValueError(f"State.{name}: got {value!r}; allowed a finite (x, y)")
             set_(self, name, _frozen(arr))
 
+    @classmethod
+    def trusted(cls, defenders: np.ndarray, attackers: np.ndarray, attacker_vel: np.ndarray,
+                puck_holder: int | None = None, puck: np.ndarray | None = None,
+                puck_vel: np.ndarray | None = None) -> State:
+        """A State of arrays its maker vouches for, without the checks and private copies of
+        the constructor: float64, the shapes and finite values the constructor requires,
+        ``puck_holder`` an int index or None, ``puck_vel`` given exactly with ``puck``, and
+        arrays nobody writes to again (they are made read-only here). The simulation's loop
+        builds its states so, from arrays it has just made and checked."""
+        state = object.__new__(cls)
+        set_ = object.__setattr__
+        set_(state, "defenders", _frozen(defenders))
+        set_(state, "attackers", _frozen(attackers))
+        set_(state, "attacker_vel", _frozen(attacker_vel))
+        set_(state, "puck_holder", puck_holder)
+        set_(state, "puck", None if puck is None else _frozen(puck))
+        set_(state, "puck_vel", None if puck_vel is None else _frozen(puck_vel))
+        return state
+
 
 @dataclass(frozen=True, eq=False)
 class Command:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -143,6 +144,11 @@ class Simulation:
         """The controller's input at frame ``k``: the defenders, the attackers present (rows of
         ``att_pos`` that are finite) with their smoothed velocities, the puck holder's index among
         them (None when nobody, or an absent player, holds the puck)."""
+        return State(**self._state_fields(k, def_pos, att_pos, present))
+
+    def _state_fields(self, k: int, def_pos: np.ndarray, att_pos: np.ndarray,
+                      present: np.ndarray | None) -> dict[str, Any]:
+        """:meth:`state_at`'s fields (fresh arrays but ``def_pos`` and the puck's)."""
         if present is None:
             present = self.present_attackers(att_pos)
         holder = self.scene.puck_holder[k]
@@ -157,14 +163,9 @@ class Simulation:
         if self.puck_vel is not None and self.scene.puck is not None:
             if np.isfinite(self.scene.puck[k]).all():
                 puck, puck_vel = self.scene.puck[k], self.puck_vel[k]
-        return State(
-            defenders=def_pos,
-            attackers=att_pos[present],
-            attacker_vel=self.attacker_vel[k, present],
-            puck_holder=holder_idx,
-            puck=puck,
-            puck_vel=puck_vel,
-        )
+        return {"defenders": def_pos, "attackers": att_pos[present],
+                "attacker_vel": self.attacker_vel[k, present], "puck_holder": holder_idx,
+                "puck": puck, "puck_vel": puck_vel}
 
     def __iter__(self) -> Iterator[TraceFrame]:
         if self._started:
@@ -180,7 +181,13 @@ class Simulation:
             if not (np.isfinite(def_pos).all() and np.isfinite(def_vel).all()):
                 raise SimulationError(f"frame {k}: non-finite defender state {def_pos.tolist()}")
             present = self.present_attackers(att_pos)
-            state = self.state_at(k, def_pos, att_pos, present)
+            # the constructor's checks hold by construction here (the defenders checked
+            # finite above, the attackers present finite, their velocities NaN-free, the puck
+            # seen with its velocity): State.trusted skips them and the copies
+            f = self._state_fields(k, def_pos.copy(), att_pos, present)
+            if f["puck"] is not None:
+                f["puck"], f["puck_vel"] = f["puck"].copy(), f["puck_vel"].copy()
+            state = State.trusted(**f)
             cmd = _full_targets(self.defence.command(state), present)
             targets = tuple(ids[t] if t >= 0 else None for t in cmd.target)
             self._count(cmd)

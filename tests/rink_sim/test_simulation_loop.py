@@ -192,3 +192,39 @@ def test_the_observer_sees_every_physics_step():
     sim = Simulation(scene_from_dict(tiny_scene()), PRM, observer=lambda w: seen.append(1))
     list(sim)
     assert len(seen) == 5 * 24  # five frame steps of 24 physics steps (10 fps, 1/240 s)
+
+
+@pytest.mark.parametrize("in_flight", [False, True])
+def test_the_loop_hands_the_controller_the_states_the_checked_constructor_builds(in_flight):
+    """The loop builds its states with State.trusted (no checks, no copies): each must be the
+    State the checking constructor makes of the same frame, field for field and bit for bit,
+    read-only and owning its arrays (the trace frame's defenders are not the state's)."""
+    from controllers.command import State
+
+    puck = {"t": [0.0, 0.1, 0.2, 0.4], "x": [15.0, 15.2, 15.4, 14.0], "y": [12.0] * 4}
+    scene = scene_from_dict(tiny_scene(puck=puck,
+                                       puck_holder=["A1", None, None, None, "A1", "A1"]))
+    sim = Simulation(scene, Params(grid=0.5, puck_in_flight=in_flight))
+    seen = []
+    inner = sim.defence.command
+
+    def command(state):
+        seen.append(state)
+        return inner(state)
+
+    sim.defence.command = command
+    frames = list(sim)
+    assert len(seen) == len(frames) == 6
+    assert any(s.puck is not None for s in seen) == in_flight
+    for fr, got in zip(frames, seen, strict=True):
+        want = sim.state_at(fr.frame, fr.def_pos, fr.att_pos)
+        for name in ("defenders", "attackers", "attacker_vel", "puck", "puck_vel"):
+            a, b = getattr(got, name), getattr(want, name)
+            assert (a is None) == (b is None), name
+            if a is not None:
+                assert a.dtype == np.float64 and a.shape == b.shape and not a.flags.writeable
+                assert a.tobytes() == b.tobytes(), name
+        assert got.puck_holder == want.puck_holder and type(got) is State
+        assert not np.shares_memory(got.defenders, fr.def_pos) and fr.def_pos.flags.writeable
+        if got.puck is not None:
+            assert not np.shares_memory(got.puck, scene.puck)
