@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import csv
 import io
 import math
@@ -213,15 +215,61 @@ def csv_columns() -> tuple[str, ...]:
 
 
 # ---------------------------------------------------------------- facing
-def test_facing_counter_counts_what_the_array_code_counted():
-    frames = list(Simulation(generate(4, 5, duration=1.0).scene))
-    frames += [_frame(), _frame(puck=False)]
-    c = FacingCounter()
+def _facing_by_frame(frames: list[TraceFrame]) -> tuple[int, int]:
     facing = counted = 0
     for fr in frames:
-        c.add(fr)
         f = facing_flags(fr)
         ok = np.isfinite(f)
         counted += int(np.count_nonzero(ok))
         facing += int(np.count_nonzero(f[ok] == 1.0))
-    assert (c.facing, c.counted) == (facing, counted) and counted > 0
+    return facing, counted
+
+
+def _varied_frames(seed: int) -> list[TraceFrame]:
+    """Frames of every case facing_flags tells apart: the puck seen, unseen (NaN) or absent;
+    the holder seen, absent or unknown; the nearest attacker (equally near ones included);
+    no attacker at all; defenders on their target; slow, NaN and body headings."""
+    rng = np.random.default_rng(seed)
+    base = _frame()
+    out = []
+    for k in range(60):
+        att = rng.normal(10, 5, (4, 2))
+        att[rng.random(4) < 0.3] = np.nan
+        if k % 10 == 0:
+            att[:] = np.nan
+        pos = rng.normal(10, 5, (3, 2))
+        if k % 7 == 0:  # on the puck, or equally near two attackers
+            pos[0] = (-0.0, 3.5)
+            att[0], att[1] = pos[1] + (1.0, 0.0), pos[1] - (1.0, 0.0)
+        vel = rng.normal(0, 1, (3, 2))
+        vel[rng.random(3) < 0.2] = np.nan
+        vel[rng.random(3) < 0.2] *= 0.1  # slower than MIN_SPEED
+        puck = [np.array([-0.0, 3.5]), np.array([np.nan, 1.0]), None][k % 3]
+        holder = [None, "A", "B", "C", "nobody"][k % 5]
+        heading = rng.uniform(-4, 4, 3) if k >= 40 else None
+        out.append(replace(base, frame=k, def_pos=pos, def_vel=vel, att_pos=att, puck=puck,
+                           puck_holder=holder, def_heading=heading))
+    # the edges: facing exactly across the line to the puck (cos 0: counts as facing), and a
+    # defender 1e-6 m from the puck (counted: only within 1e-9 m is there no direction)
+    puck = np.array([10.0, 3.5])
+    edge = np.array([[10.0, 1.5], [10.0 + 1e-6, 3.5], [10.0 + 1e-10, 3.5]])
+    out.append(replace(base, frame=60, def_pos=edge, puck=puck, puck_holder=None,
+                       def_heading=np.array([0.0, np.pi, 0.0])))
+    return out
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 512])
+def test_facing_counter_counts_what_the_array_code_counted(monkeypatch, chunk):
+    from rink_sim.analysis import facing as facing_mod
+
+    monkeypatch.setattr(facing_mod, "CHUNK", chunk)
+    frames = list(Simulation(generate(4, 5, duration=1.0).scene))
+    frames += [_frame(), _frame(puck=False)]
+    for group in (frames, _varied_frames(1), _varied_frames(2)):
+        c = FacingCounter()
+        for fr in group:
+            c.add(fr)
+        facing, counted = _facing_by_frame(group)
+        assert (c.facing, c.counted) == (facing, counted) and counted > 0
+    c = FacingCounter()
+    assert (c.facing, c.counted, c.as_dict()["share"]) == (0, 0, None)
