@@ -12,11 +12,10 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import csv
 import io
 import math
+from dataclasses import replace
 
 import numpy as np
 import pymunk
