@@ -24,6 +24,8 @@ Cases (issue 12):
 * ``scaling``: both trees, the long scene cut to three lengths (``--duration``), headless with
   metrics: the CPU milliseconds per simulated frame should stay flat (cost linear in frames).
 
+Each figure is the best of ``--repeat`` runs, the two trees taking turns run by run.
+
 Every case also compares what both trees wrote, byte for byte: the trace, and the metrics
 (``.metrics.json`` without its ``trace`` path, ``.metrics.csv``, ``.deviation.csv``) and the
 printed metrics table: the speed work must not change a single number.
@@ -75,9 +77,16 @@ def run(tree: Path, args: list[str], stdout: Path | None = None) -> Timing:
     return Timing(wall, cpu)
 
 
-def best(tree: Path, args: list[str], repeat: int, stdout: Path | None = None) -> Timing:
-    runs = [run(tree, args, stdout) for _ in range(repeat)]
-    return Timing(min(r.wall for r in runs), min(r.cpu for r in runs))
+def best_pair(trees: tuple[Path, Path], args: tuple[list[str], list[str]], repeat: int,
+              stdouts: tuple[Path | None, Path | None] = (None, None)) -> tuple[Timing, Timing]:
+    """The best of ``repeat`` runs of each tree, the two trees taking turns (before, after,
+    before, ...), so that a slow spell of a shared machine slows both alike."""
+    runs: tuple[list[Timing], list[Timing]] = ([], [])
+    for _ in range(repeat):
+        for i in (0, 1):
+            runs[i].append(run(trees[i], args[i], stdouts[i]))
+    b, a = (Timing(min(r.wall for r in rs), min(r.cpu for r in rs)) for rs in runs)
+    return b, a
 
 
 def extract(rev: str, into: Path) -> Path:
@@ -154,14 +163,17 @@ def main() -> int:
               f"{'cpu x':>7}  outputs")
         results: dict[str, tuple[Timing, Timing]] = {}
         for name, seconds, cmd in cases:
-            got = []
-            for label, tree in (("before", base), ("after", ROOT)):
+            cmds, stdouts = [], []
+            for label in ("before", "after"):
                 out = tmp / label / name.replace(" ", "_")
                 out.mkdir(parents=True, exist_ok=True)
                 extra = ["--trace", str(out / "t.trace.csv")]
                 if "video" in name:
                     extra += ["--out", str(out / "v.mp4")]
-                got.append(best(tree, cmd + extra, args.repeat, out / "stdout.txt"))
+                cmds.append(cmd + extra)
+                stdouts.append(out / "stdout.txt")
+            got = best_pair((base, ROOT), (cmds[0], cmds[1]), args.repeat,
+                            (stdouts[0], stdouts[1]))
             same = same_outputs(tmp / "before" / name.replace(" ", "_"),
                                 tmp / "after" / name.replace(" ", "_"))
             b, a = got
@@ -187,10 +199,9 @@ def main() -> int:
         first: list[tuple[int, Timing]] = []
         for dur in (play / 4, play / 2, play):
             frames = int(round(dur * fps)) + 1
-            row = []
-            for tree in (base, ROOT):
-                row.append(best(tree, [*head, "--scene", str(scene), "--duration", f"{dur:.3f}",
-                                       "--trace", str(tmp / "scale.trace.csv")], args.repeat))
+            scale = [*head, "--scene", str(scene), "--duration", f"{dur:.3f}",
+                     "--trace", str(tmp / "scale.trace.csv")]
+            row = list(best_pair((base, ROOT), (scale, scale), args.repeat))
             if not first:
                 first = [(frames, row[0]), (frames, row[1])]
             marg = ["" if f0 == frames else f"{1000 * (t.cpu - t0.cpu) / (frames - f0):.3f}"
