@@ -50,6 +50,18 @@ def short_runs_too(monkeypatch):
     monkeypatch.setattr(metricproc, "MIN_FRAMES", 0)
 
 
+def kill_child_at(monkeypatch, frame: int = 10) -> None:
+    """SIGKILL the metrics process as frame ``frame``'s numbers are handed to it."""
+    real_send = MetricsProcess.send_numbers
+
+    def send(self, num, n):
+        if num.frame == frame and self.pid is not None:
+            os.kill(self.pid, signal.SIGKILL)
+        return real_send(self, num, n)
+
+    monkeypatch.setattr(MetricsProcess, "send_numbers", send)
+
+
 def test_short_runs_stay_in_one_process(tmp_path, monkeypatch):
     monkeypatch.setattr(metricproc, "MIN_FRAMES", 100)
 
@@ -198,14 +210,7 @@ def test_a_failing_child_falls_back(tmp_path, capsys, caplog, monkeypatch, how):
     else:
         if how == "killed between batches":
             monkeypatch.setattr(metricproc, "BATCH", 4)
-        real_send = MetricsProcess.send_numbers
-
-        def send(self, num, n):
-            if num.frame == 10 and self.pid is not None:
-                os.kill(self.pid, signal.SIGKILL)
-            return real_send(self, num, n)
-
-        monkeypatch.setattr(MetricsProcess, "send_numbers", send)
+        kill_child_at(monkeypatch)
     with caplog.at_level(logging.WARNING, logger="rink_sim.runs.metricproc"):
         two = run(tmp_path / "two", "finland", "--duration", "1", capsys=capsys)
     warned = [r.getMessage() for r in caplog.records if r.name == "rink_sim.runs.metricproc"]
@@ -243,17 +248,11 @@ def test_a_failing_child_trace_leaves_no_file(tmp_path, monkeypatch):
     from rink_sim.errors import OutputError
 
     scene = load_scene("finland")
-    real_send = MetricsProcess.send_numbers
-
-    def send(self, num, n):
-        if num.frame == 10 and self.pid is not None:
-            os.kill(self.pid, signal.SIGKILL)
-        return real_send(self, num, n)
 
     def full(self, *args, **kwargs):
         raise OutputError("trace 't.trace.csv': the disk is full")
 
-    monkeypatch.setattr(MetricsProcess, "send_numbers", send)
+    kill_child_at(monkeypatch)
     monkeypatch.setattr(TraceWriter, "write_numbers", full)
     with pytest.raises(OutputError), MetricsProcess(scene, Params()) as mp:
         run_scene(scene, RunOutputs(trace=tmp_path / "t.trace.csv"), duration=1.0,
@@ -392,14 +391,7 @@ def test_a_no_metrics_run_has_the_child_write_the_trace(tmp_path, monkeypatch):
 
 
 def test_a_no_metrics_child_killed_mid_run_falls_back(tmp_path, caplog, monkeypatch):
-    real_send = MetricsProcess.send_numbers
-
-    def send(self, num, n):
-        if num.frame == 10 and self.pid is not None:
-            os.kill(self.pid, signal.SIGKILL)
-        return real_send(self, num, n)
-
-    monkeypatch.setattr(MetricsProcess, "send_numbers", send)
+    kill_child_at(monkeypatch)
     with caplog.at_level(logging.WARNING, logger="rink_sim.runs.metricproc"):
         assert main(["run", "--scene", "finland", "--no-video", "-q", "--duration", "1",
                      "--no-metrics", "--trace", str(tmp_path / "child.trace.csv")]) == 0
