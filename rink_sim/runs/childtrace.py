@@ -52,25 +52,27 @@ class ChildTrace(TraceWriter):
         if self._ids is None:
             self._ids = ids
             if not self._proc.write_trace(self.tmp, ids[1]):
-                self._take_over()
+                self._take_over("the metrics process cannot write the trace")
                 super().write(fr)
                 return
         elif ids != self._ids:  # not a frame of this run's players: no rows for the child
-            self._take_over()
+            self._take_over("the trace's frames changed players")
             super().write(fr)
             return
         num = frame_numbers(fr)
         self._kept.append(num)
         self.n_frames += 1
         if not self._proc.send_numbers(num, len(ids[1])):
-            self._take_over()
+            self._take_over("the metrics process stopped taking frames")
 
     def close(self) -> None:
+        if self._kept is not None and self._ids is None:  # no frame: nothing was handed over
+            self._kept = None
         if self._kept is not None:
             try:
                 done = self._proc.end()
                 if done is None or not self._complete(done.frames, done.size):
-                    self._take_over()
+                    self._take_over("the metrics process did not finish the trace")
             except BaseException as e:  # e.g. a full disk writing the rows here: no file left
                 self.abort(e)
                 raise
@@ -89,13 +91,14 @@ class ChildTrace(TraceWriter):
                            f"{len(self._kept)} frames ({size} of {on_disk} bytes)")
         return False
 
-    def _take_over(self) -> None:
+    def _take_over(self, why: str) -> None:
         """Write every row here from now on: the child has failed (and is stopped), or
-        answered for other frames. Its rows are dropped and the kept frames written again."""
+        answered for other frames (``why``, warned unless the child's failure was). Its rows
+        are dropped and the kept frames written again."""
         kept, self._kept = self._kept, None
         if kept is None:
             return
-        self._proc.abandon("the trace's frames changed players")
+        self._proc.abandon(why)
         self.n_frames = 0
         self._guard(lambda: self._fh.seek(self._head))
         self._guard(self._fh.truncate)

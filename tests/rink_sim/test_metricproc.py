@@ -400,3 +400,16 @@ def test_a_no_metrics_child_killed_mid_run_falls_back(tmp_path, caplog, monkeypa
     assert main(["run", "--scene", "finland", "--no-video", "-q", "--duration", "1",
                  "--no-metrics", "--one-process", "--trace", str(tmp_path / "here.trace.csv")]) == 0
     assert (tmp_path / "child.trace.csv").read_bytes() == (tmp_path / "here.trace.csv").read_bytes()
+
+
+def test_a_child_trace_of_no_frames_is_the_header_alone(tmp_path, caplog):
+    scene = load_scene("finland")
+    with TraceWriter(tmp_path / "here.trace.csv"):
+        pass
+    with caplog.at_level(logging.WARNING, logger="rink_sim.runs.metricproc"), \
+            MetricsProcess(scene, Params()) as mp:
+        with mp.trace_writer(tmp_path / "child.trace.csv"):
+            pass
+        assert mp.failed is None
+    assert not caplog.records
+    assert (tmp_path / "child.trace.csv").read_bytes() == (tmp_path / "here.trace.csv").read_bytes()
