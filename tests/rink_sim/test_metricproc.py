@@ -413,3 +413,58 @@ def test_a_child_trace_of_no_frames_is_the_header_alone(tmp_path, caplog):
         assert mp.failed is None
     assert not caplog.records
     assert (tmp_path / "child.trace.csv").read_bytes() == (tmp_path / "here.trace.csv").read_bytes()
+
+
+def _spy_spawns(monkeypatch) -> list[tuple[bool, int]]:
+    """Record every child started: (preloaded, its pid)."""
+    started: list[tuple[bool, int]] = []
+    real = metricproc._spawn
+
+    def spawn(worker, capacity, preload):
+        parts = real(worker, capacity, preload)
+        started.append((preload, parts[0].pid))
+        return parts
+
+    monkeypatch.setattr(metricproc, "_spawn", spawn)
+    return started
+
+
+def _reaped(pid: int) -> bool:
+    try:
+        os.waitpid(pid, os.WNOHANG)
+    except ChildProcessError:
+        return True
+    return False
+
+
+def test_a_headless_run_takes_over_the_child_started_before_the_scene(tmp_path, capsys,
+                                                                      monkeypatch):
+    started = _spy_spawns(monkeypatch)
+    two = run(tmp_path / "two", "finland", "--duration", "1", capsys=capsys)
+    assert [p for p, _ in started] == [True]  # one child, preloaded, and no second one
+    assert _reaped(started[0][1])
+    one = run(tmp_path / "one", "finland", "--duration", "1", "--one-process", capsys=capsys)
+    assert two == one and len(started) == 1  # --one-process starts none
+
+
+def test_the_early_child_is_stopped_for_a_short_run_and_on_bad_input(tmp_path, monkeypatch):
+    monkeypatch.setattr(metricproc, "MIN_FRAMES", 100)
+    started = _spy_spawns(monkeypatch)
+    assert main(["run", "--scene", "finland", "--no-video", "-q", "--duration", "1",
+                 "--trace", str(tmp_path / "t.trace.csv")]) == 0
+    assert main(["run", "--scene", str(tmp_path / "missing.json"), "--no-video", "-q"]) == 2
+    assert [p for p, _ in started] == [True, True]
+    assert all(_reaped(pid) for _, pid in started)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "t.metrics.csv", "t.metrics.json", "t.trace.csv", "t.trace.meta.json"]
+
+
+def test_a_set_up_too_big_for_the_early_feed_gets_a_child_of_its_own(tmp_path, capsys,
+                                                                     monkeypatch):
+    monkeypatch.setattr(metricproc, "EARLY_RING", 1 << 12)  # finland's set-up is larger
+    started = _spy_spawns(monkeypatch)
+    two = run(tmp_path / "two", "finland", "--duration", "1", capsys=capsys)
+    assert [p for p, _ in started] == [True, False]
+    assert all(_reaped(pid) for _, pid in started)
+    one = run(tmp_path / "one", "finland", "--duration", "1", "--one-process", capsys=capsys)
+    assert two == one
