@@ -193,20 +193,6 @@ def cmd_scenes(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from rink_sim.runs.metricproc import EarlyStart
-
-    # headless: the metrics process starts first and imports while the scene is read; the run
-    # takes it over when it is long enough for one, else (or on any error) it is stopped
-    early = (EarlyStart.start(measure=not args.no_metrics)
-             if args.no_video and not args.one_process else None)
-    try:
-        return _cmd_run(args, early)
-    finally:
-        if early is not None:
-            early.cancel()
-
-
-def _cmd_run(args: argparse.Namespace, early: Any) -> int:
     from rink_sim.runs.runner import RunOutputs, run_scene
     from rink_sim.sim.scene import load_scene
     from rink_sim.sim.trace import meta_path_for
@@ -284,10 +270,7 @@ def _cmd_run(args: argparse.Namespace, early: Any) -> int:
             # the trace's rows and the metrics in a second process while it simulates
             if worthwhile(frames_of(scene, args.duration)):
                 proc = stack.enter_context(MetricsProcess(scene, params,
-                                                          measure=not args.no_metrics,
-                                                          early=early))
-        if proc is None and early is not None:
-            early.cancel()  # a short run: its metrics are computed here
+                                                          measure=not args.no_metrics))
         with blas_threads(1) if proc is not None else contextlib.nullcontext():
             # the child measures every frame and writes the trace's rows
             res = run_scene(scene, outputs,

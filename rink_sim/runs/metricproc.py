@@ -153,90 +153,6 @@ def numbers_values(num: FrameNumbers, attacker_ids: tuple[str, ...], n: int
     return holder, float(v[0]), att, d[:, 0:2].copy(), puck.copy(), d[:, 8:10].copy()
 
 
-EARLY_RING = 64 << 20
-"""Bytes of the feed of a child started before the scene is read (:class:`EarlyStart`): the
-set-up it is then handed must fit in half of it. Memory is taken only as it is written."""
-
-
-def _spawn(worker: str, capacity: int, preload: bool
-           ) -> tuple[subprocess.Popen[bytes], Any, Any]:
-    """Start ``python -m worker`` on a new feed of ``capacity`` bytes: ``(process, feed, log
-    file)``; ``preload``: the child imports numba's kernel and matplotlib before it reads its
-    set-up."""
-    from rink_sim.render.feed import FrameFeed
-
-    feed = FrameFeed(capacity=capacity)
-    log = None
-    try:
-        log = tempfile.TemporaryFile()
-        proc = subprocess.Popen(
-            [sys.executable, "-P", "-m", worker, *(str(fd) for fd in feed.child_fds),
-             *(["--preload"] if preload else [])],
-            pass_fds=feed.child_fds, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-            stderr=log, close_fds=True, process_group=0, env=_child_env())
-    except BaseException:
-        feed.close()
-        if log is not None:
-            log.close()
-        raise
-    feed.spawned()
-    return proc, feed, log
-
-
-class EarlyStart:
-    """A metrics process started before the run's scene is read, so that it imports numba's
-    kernel and matplotlib (~0.8 s) while this process reads and checks the scene and builds the
-    defence, with the second core otherwise idle. :class:`MetricsProcess` takes it over
-    (``early=``); :meth:`cancel` stops it when the run turns out too short for one
-    (:func:`worthwhile`) or fails first. Starting it never fails a run: it is then None."""
-
-    def __init__(self, measure: bool) -> None:
-        self.measure = measure
-        self._parts: tuple[Any, Any, Any] | None = None
-        try:
-            self._parts = _spawn(MetricsProcess.WORKER, EARLY_RING, preload=measure)
-        except Exception as e:  # the run starts its child later, or computes here
-            logger.debug("no early metrics process: %s", e)
-
-    @classmethod
-    def start(cls, measure: bool) -> EarlyStart | None:
-        """An early child where the platform supports it and two CPUs are there, else None."""
-        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
-            os.cpu_count()
-        if not supported() or (cpus or 1) < 2:
-            return None
-        early = cls(measure)
-        return early if early._parts is not None else None
-
-    def fits(self, setup: bytes, measure: bool) -> bool:
-        """Can this child serve a run whose set-up is ``setup`` (it fits the feed) and that
-        measures as ``measure``? False also once it has exited."""
-        if self._parts is None or measure != self.measure:
-            return False
-        proc, feed, _ = self._parts
-        return 0 < len(setup) <= feed.capacity // 2 and proc.poll() is None
-
-    def take(self) -> tuple[Any, Any, Any]:
-        """The child's process, feed and log, now the caller's."""
-        assert self._parts is not None
-        parts, self._parts = self._parts, None
-        return parts
-
-    def cancel(self) -> None:
-        """Stop the child (nothing when taken or gone)."""
-        from rink_sim.render.feed import stop_child
-
-        parts, self._parts = self._parts, None
-        if parts is not None:
-            stop_child(*parts)
-
-    def __enter__(self) -> EarlyStart:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.cancel()
-
-
 class MetricsProcess:
     """Context manager: a child computing the grid terms of the frames :meth:`send` hands it.
 
@@ -248,10 +164,7 @@ class MetricsProcess:
     WORKER = "rink_sim.runs.metricworker"
     """The child's module (``python -m``)."""
 
-    def __init__(self, scene: Scene, params: Params, measure: bool = True,
-                 early: EarlyStart | None = None) -> None:
-        self._early = early
-        """a child started before the scene was read (:class:`EarlyStart`), to be used"""
+    def __init__(self, scene: Scene, params: Params, measure: bool = True) -> None:
         self.scene = scene
         self.measure = measure
         """False: the child only writes the trace's rows (a ``--no-metrics`` run)"""
@@ -281,20 +194,22 @@ class MetricsProcess:
         return self._proc.pid if self._proc is not None else None
 
     def __enter__(self) -> MetricsProcess:
-        early, self._early = self._early, None
+        from rink_sim.render.feed import FrameFeed
+
         try:
             setup = pickle.dumps({"scene": self.scene, "params": self.params,
                                   "chart": self.scene.defenders_real is not None,
                                   "measure": self.measure},
                                  protocol=pickle.HIGHEST_PROTOCOL)
-            if early is not None and early.fits(setup, self.measure):
-                self._proc, self._feed, self._log = early.take()
-            else:
-                if early is not None:
-                    early.cancel()
-                self._proc, self._feed, self._log = _spawn(
-                    self.WORKER, max(16 << 20, 4 * len(setup)), preload=False)
-            self._feed.send(setup)
+            self._feed = feed = FrameFeed(capacity=max(16 << 20, 4 * len(setup)))
+            self._log = tempfile.TemporaryFile()
+            self._proc = subprocess.Popen(
+                [sys.executable, "-P", "-m", self.WORKER,
+                 *(str(fd) for fd in feed.child_fds)],
+                pass_fds=feed.child_fds, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                stderr=self._log, close_fds=True, process_group=0, env=_child_env())
+            feed.spawned()
+            feed.send(setup)
         except Exception as e:  # no child: the metrics run here after the run
             self._fail(f"cannot start the metrics process: {e}")
         except BaseException:

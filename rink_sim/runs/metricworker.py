@@ -1,4 +1,4 @@
-"""The metrics process: ``python -m rink_sim.runs.metricworker RING CTRL ACK [--preload]``.
+"""The metrics process: ``python -m rink_sim.runs.metricworker RING CTRL ACK``.
 
 Started by :class:`rink_sim.runs.metricproc.MetricsProcess`, never by hand. It reads the set-up
 (the scene, the parameters as the sidecar holds them, whether to draw the matched chart) and
@@ -29,21 +29,12 @@ import sys
 from typing import Any, BinaryIO
 
 
-def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO, preload: bool = False) -> None:
+def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO) -> None:
     """Every metric of the frames of the feed, batch after batch as they come, then (with real
     defenders) the matched chart, each written to ``out`` as soon as it is ready; with the
-    set-up's ``measure`` False only the trace's rows. ``preload``: import numba's kernel and
-    matplotlib first, while the parent still reads the scene
-    (:class:`~rink_sim.runs.metricproc.EarlyStart`)."""
+    set-up's ``measure`` False only the trace's rows."""
     from rink_sim.render.feed import read_feed
     from rink_sim.runs.metricproc import TraceDone
-
-    if preload:
-        from rink_sim.analysis.charts import _matplotlib
-        from rink_sim.analysis.frame_terms import kernel
-
-        kernel()
-        _matplotlib()
 
     batches = read_feed(ring, ctrl, ack)
     setup: dict[str, Any] = next(batches)
@@ -213,9 +204,9 @@ def main(argv: list[str]) -> int:
     from rink_sim.render.feed import child_status
 
     def body() -> int:
-        ring, ctrl, ack = (int(a) for a in argv if a != "--preload")
+        ring, ctrl, ack = (int(a) for a in argv)
         with os.fdopen(out, "wb") as fh:
-            evaluate_feed(ring, ctrl, ack, fh, preload="--preload" in argv)
+            evaluate_feed(ring, ctrl, ack, fh)
         return 0
     return child_status(body)
 
