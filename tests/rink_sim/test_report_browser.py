@@ -1,8 +1,8 @@
 """The report in a real browser: Debian's chromium, driven headless by Playwright.
 
-Skips with the reason when Playwright or chromium is missing (CI installs chromium where it can; see the
-README, "The game report", to enable it). Playwright never downloads a browser here: it is pointed
-at the system's chromium.
+Skips with the reason when Playwright or chromium is missing (CI installs chromium where it
+can; see the README, "The game report", to enable it). Playwright never downloads a browser
+here: it is pointed at the system's chromium.
 """
 
 from __future__ import annotations
