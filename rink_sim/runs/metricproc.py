@@ -54,7 +54,7 @@ from rink_sim.runs.metricanswer import (  # noqa: F401  (the answers, re-exporte
 from rink_sim.sim.frames import TraceFrame
 from rink_sim.sim.scene import Scene
 from rink_sim.sim.trace import TraceWriter
-from rink_sim.sim.trace_rows import FrameNumbers, frame_numbers
+from rink_sim.sim.trace_rows import FrameNumbers, frame_numbers, rows_text
 
 logger = logging.getLogger(__name__)
 
@@ -177,10 +177,8 @@ class MetricsProcess:
         self._log: Any = None
         self._batch: list[tuple[FrameNumbers, int]] = []
         self._sent: list[int] = []
-        self._trace = False  # the child writes the trace's rows (write_trace)
-        self._trace_ids: tuple[str, ...] = ()  # the trace's defenders (write_trace)
-        self.rows_here = 0
-        """Frames whose trace rows this process wrote for the child (:meth:`_flush`)."""
+        self._trace_ids: tuple[str, ...] | None = None
+        """the trace's defenders once the child writes its rows (:meth:`write_trace`)"""
         self._ended = False  # the stream is ended (end)
 
     @property
@@ -256,7 +254,6 @@ class MetricsProcess:
         except FeedClosed:
             self._fail(self._died())
             return False
-        self._trace = True
         self._trace_ids = tuple(defender_ids)
         return True
 
@@ -274,28 +271,14 @@ class MetricsProcess:
             return True
         try:
             text = None
-            if self._trace and self._feed.backlog() >= BEHIND:
-                text = self._rows(batch)
-                self.rows_here += len(batch) if text is not None else 0
+            if self._trace_ids is not None and self._feed.backlog() >= BEHIND:
+                att, dfd = self.attacker_ids, self._trace_ids
+                text = "".join([rows_text(num, att, dfd) for num, _ in batch])
             self._feed.send_object(("frames", batch, text))
         except FeedClosed:
             self._fail(self._died())
             return False
         return True
-
-    def _rows(self, batch: list[tuple[FrameNumbers, int]]) -> str | None:
-        """The trace rows of ``batch`` as the child would write them (None when an id needs
-        the csv module's quoting: the child writes those)."""
-        from rink_sim.sim.trace_rows import numbers_text
-
-        att, dfd = self.attacker_ids, self._trace_ids
-        parts = []
-        for num, _ in batch:
-            text = numbers_text(num, att, dfd)
-            if text is None:
-                return None
-            parts.append(text)
-        return "".join(parts)
 
     def end(self) -> TraceDone | None:
         """End the stream (once): the child has every frame. Returns the child's
@@ -312,7 +295,7 @@ class MetricsProcess:
             self._fail(self._died())
             return None
         self._ended = True
-        if not self._trace:
+        if self._trace_ids is None:
             return None
         got = self._answer()
         if isinstance(got, TraceDone):

@@ -154,33 +154,19 @@ class TraceRows:
 
     def __init__(self, path: str, attacker_ids: tuple[str, ...],
                  defender_ids: tuple[str, ...]) -> None:
-        import csv
-
         fd = os.open(path, os.O_WRONLY | os.O_APPEND)
         self.fh = open(fd, "w", newline="", encoding="utf-8")  # noqa: SIM115
-        self.csv = csv.writer(self.fh, lineterminator="\n")
         self.ids = (attacker_ids, defender_ids)
         self.frames = 0
 
     def add(self, batch: list[Any], text: str | None = None) -> None:
         """Append the rows of ``batch``; ``text``: those rows as the parent wrote them."""
-        self.frames += len(batch)
-        if text is not None:
-            self.fh.write(text)
-            return
-        from rink_sim.sim.trace_rows import numbers_rows, numbers_text
+        from rink_sim.sim.trace_rows import rows_text
 
+        self.frames += len(batch)
         att, dfd = self.ids
-        parts: list[str] = []
-        for num, _ in batch:
-            text = numbers_text(num, att, dfd)
-            if text is None:  # an id needs quoting: the csv module's writer, as the parent's
-                self.fh.write("".join(parts))
-                parts = []
-                self.csv.writerows(numbers_rows(num, att, dfd))
-            else:
-                parts.append(text)
-        self.fh.write("".join(parts))
+        self.fh.write(text if text is not None
+                      else "".join([rows_text(num, att, dfd) for num, _ in batch]))
 
     def close(self) -> tuple[int, int]:
         """(frames written, the file's size) once every row is on the file."""

@@ -50,12 +50,7 @@ from rink_sim.atomic import atomic_open, atomic_path, describe_os_error
 from rink_sim.errors import DataError, OutputError
 from rink_sim.guards import MB, check_input_file, is_file
 from rink_sim.sim.frames import TraceFrame
-from rink_sim.sim.trace_rows import (
-    FrameNumbers,
-    frame_numbers,
-    numbers_rows,
-    numbers_text,
-)
+from rink_sim.sim.trace_rows import FrameNumbers, frame_numbers, rows_text
 from rink_sim.sim.trace_rows import _f as _f  # re-exported: the trace's float format
 from rink_sim.sim.trace_rows import _fs as _fs
 from rink_sim.sim.trace_rows import frame_rows as frame_rows
@@ -113,12 +108,8 @@ class TraceWriter:
                       defender_ids: Sequence[str]) -> None:
         """:meth:`write` of the frame whose numbers are ``num``
         (:func:`~rink_sim.sim.trace_rows.frame_numbers`)."""
-        text = numbers_text(num, attacker_ids, defender_ids)
-        if text is None:  # an id needs quoting: the csv module's own writer
-            rows = numbers_rows(num, attacker_ids, defender_ids)
-            self._guard(lambda: self._csv.writerows(rows))
-        else:
-            self._guard(lambda: self._fh.write(text))
+        text = rows_text(num, attacker_ids, defender_ids)
+        self._guard(lambda: self._fh.write(text))
         self.n_frames += 1
 
     def close(self) -> None:

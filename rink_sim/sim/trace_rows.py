@@ -9,6 +9,8 @@ declines (None) when an id would need CSV quoting, and the writer then uses the 
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from array import array
 from collections.abc import Iterable, Iterator, Sequence
@@ -178,3 +180,16 @@ def numbers_text(num: FrameNumbers, attacker_ids: Sequence[str], defender_ids: S
         if not (_plain(row[3]) and (row[15] == "" or _plain(row[15]))):
             return None
     return "".join([",".join(row) + "\n" for row in rows])
+
+
+def rows_text(num: FrameNumbers, attacker_ids: Sequence[str], defender_ids: Sequence[str]
+              ) -> str:
+    """The trace text of a frame's numbers, exactly as ``csv.writer`` writes its rows:
+    :func:`numbers_text`, or the csv module itself where an id needs quoting. Every writer of
+    trace rows (this process's or the metrics process's) writes this."""
+    text = numbers_text(num, attacker_ids, defender_ids)
+    if text is not None:
+        return text
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(numbers_rows(num, attacker_ids, defender_ids))
+    return buf.getvalue()
