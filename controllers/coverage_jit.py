@@ -93,9 +93,17 @@ def _block2(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
     return res, rey
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _half(n: int) -> int:
+    """Where numpy's pairwise sum splits ``n > 128`` cells: ``n / 2`` rounded down to a
+    multiple of 8."""
+    n2 = n // 2
+    return n2 - n2 % 8
+
+
 @njit(cache=True, nogil=True)
 def _pairwise2_walk(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
-               ) -> tuple[np.float32, np.float32]:
+                    ) -> tuple[np.float32, np.float32]:
     """:func:`_pairwise2` of any length: numpy recurses; this walks the same tree with an
     explicit stack, adding each pair of halves in the same order (numba's on-disk cache cannot
     safely reload a recursive function: numba/numba#6061, a segfault on the cached load)."""
@@ -116,8 +124,7 @@ def _pairwise2_walk(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
             nv += 1
             sp -= 1
             continue
-        n2 = cn // 2
-        n2 -= n2 % 8
+        n2 = _half(cn)
         if s_st[t] == 0:
             s_st[t] = 1
             s_lo[sp], s_n[sp], s_st[sp] = s_lo[t], n2, 0
@@ -132,14 +139,6 @@ def _pairwise2_walk(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
             nv -= 1
             sp -= 1
     return vm[0], vy[0]
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _half(n: int) -> int:
-    """Where numpy's pairwise sum splits ``n > 128`` cells: ``n / 2`` rounded down to a
-    multiple of 8."""
-    n2 = n // 2
-    return n2 - n2 % 8
 
 
 @njit(cache=True, nogil=True)
