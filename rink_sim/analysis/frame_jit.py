@@ -121,7 +121,7 @@ def array_sum(a: np.ndarray, n: int) -> float:
 
 @njit(cache=True, nogil=True)
 def grid_terms(phi_t: np.ndarray, xs: np.ndarray, ys: np.ndarray, area: float,
-               d: np.ndarray, house: np.ndarray, r2: float, cent: np.ndarray,
+               d: np.ndarray, house_runs: np.ndarray, r2: float, cent: np.ndarray,
                prod: np.ndarray, hbuf: np.ndarray, sbuf: np.ndarray
                ) -> tuple[float, float, float, float]:
     """``(J, house mass, house mass within sqrt(r2) of a defender, centroid error)`` of one
@@ -129,10 +129,15 @@ def grid_terms(phi_t: np.ndarray, xs: np.ndarray, ys: np.ndarray, area: float,
 
     ``phi_t``: the frame's phi transposed, (nx, ny) C-contiguous (DensityGrid's column-major
     (ny, nx) array seen as it is stored); ``xs``, ``ys``: the cell centres; ``area``: h²;
-    ``d``: (n, 2) finite defenders, n >= 1; ``house``: (ny·nx,) bool, row-major; ``cent``: (n, 2)
-    the trace's centroids (NaN where absent); ``prod``, ``hbuf``, ``sbuf``: float64 scratch of
-    ny·nx, and of the house's cell count (twice). The centroid error is -inf when no cell has
-    both mass and a finite trace centroid.
+    ``d``: (n, 2) finite defenders, n >= 1; ``house_runs``: (R, 3) int64, the house's cells as
+    runs ``(row, first column, end column)`` in row-major order
+    (:func:`rink_sim.analysis.frame_terms.house_runs`); ``cent``:
+    (n, 2) the trace's centroids (NaN where absent); ``prod``, ``hbuf``, ``sbuf``: float64
+    scratch of ny·nx, and of the house's cell count (twice). The centroid error is -inf when no
+    cell has both mass and a finite trace centroid.
+
+    A row's house cells are gathered after its pass, run by run, from the row's masses: the
+    same cells in the same order as a test of every cell, without a branch in the cell loop.
     """
     nx, ny = phi_t.shape
     n = d.shape[0]
@@ -147,6 +152,9 @@ def grid_terms(phi_t: np.ndarray, xs: np.ndarray, ys: np.ndarray, area: float,
             dy2[i, r] = t * t
     best = np.empty(nx)
     own = np.empty(nx, dtype=np.int64)
+    mrow = np.empty(nx)
+    q = 0
+    nq = house_runs.shape[0]
     cm = np.zeros(n)
     mx = np.zeros(n)
     my = np.zeros(n)
@@ -161,19 +169,33 @@ def grid_terms(phi_t: np.ndarray, xs: np.ndarray, ys: np.ndarray, area: float,
         for c in range(nx):
             best[c] = d0 + dx2[0, c]
             own[c] = 0
-        for i in range(1, n):
+        i = 1
+        while i + 1 < n:  # two defenders a pass, compared in index order: half the loads
+            di, dj = dy2[i, r], dy2[i + 1, r]
+            for c in range(nx):
+                b, o = best[c], own[c]
+                v = di + dx2[i, c]
+                closer = v < b  # strictly: a tie stays with the lower index
+                o = i if closer else o
+                b = v if closer else b
+                v = dj + dx2[i + 1, c]
+                closer = v < b
+                own[c] = i + 1 if closer else o
+                best[c] = v if closer else b
+            i += 2
+        if i < n:
             di = dy2[i, r]
             for c in range(nx):
                 v = di + dx2[i, c]
-                closer = v < best[c]  # strictly: a tie stays with the lower index
+                closer = v < best[c]
                 own[c] = i if closer else own[c]
                 best[c] = v if closer else best[c]
         y = ys[r]
-        for c in range(nx):  # the row's cells in order: products, moments, house
+        for c in range(nx):  # the row's cells in order: products, moments
             o = own[c]
-            b = best[c]
             m = np.float64(phi_t[c, r]) * area
-            prod[k] = b * m
+            mrow[c] = m
+            prod[k + c] = best[c] * m
             if o != cur:
                 cm[cur], mx[cur], my[cur] = acc_m, acc_x, acc_y
                 cur = o
@@ -181,13 +203,17 @@ def grid_terms(phi_t: np.ndarray, xs: np.ndarray, ys: np.ndarray, area: float,
             acc_m += m
             acc_x += m * xs[c]
             acc_y += m * y
-            if house[k]:
-                hbuf[nh] = m
+        while q < nq and house_runs[q, 0] == r:  # the row's house cells, run by run
+            c0, c1 = house_runs[q, 1], house_runs[q, 2]
+            for c in range(c0, c1):
+                hbuf[nh] = mrow[c]
                 nh += 1
-                if b <= r2:
-                    sbuf[ns] = m
+            for c in range(c0, c1):
+                if best[c] <= r2:
+                    sbuf[ns] = mrow[c]
                     ns += 1
-            k += 1
+            q += 1
+        k += nx
     cm[cur], mx[cur], my[cur] = acc_m, acc_x, acc_y
     cost = array_sum(prod, k)
     house_mass = array_sum(hbuf, nh)

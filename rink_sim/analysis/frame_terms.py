@@ -77,6 +77,17 @@ def kernel(frames: int | None = None) -> ModuleType | None:
     return frame_jit
 
 
+def house_runs(house: np.ndarray) -> np.ndarray:
+    """The True cells of the (ny, nx) mask ``house`` as runs ``(row, first column, end
+    column)``, (R, 3) int64 in row-major order: what the compiled
+    :func:`rink_sim.analysis.frame_jit.grid_terms` gathers."""
+    h = np.asarray(house, dtype=bool)
+    edges = np.diff(np.pad(h.astype(np.int8), ((0, 0), (1, 1))), axis=1)
+    rows, c0 = np.nonzero(edges == 1)
+    _, c1 = np.nonzero(edges == -1)
+    return np.ascontiguousarray(np.stack([rows, c0, c1], axis=1), dtype=np.int64).reshape(-1, 3)
+
+
 class CoverageFrames:
     """Eq. 3, house protection and cell moments of one frame at a time on ``grid``."""
 
@@ -88,7 +99,7 @@ class CoverageFrames:
         self.px, self.py = pts[:, 0].copy(), pts[:, 1].copy()
         house = geometry.in_house(pts)
         self.house_idx = np.flatnonzero(house)
-        self._house = np.ascontiguousarray(house, dtype=np.bool_)
+        self._house_runs = house_runs(house.reshape(lay.shape))
         self._hbuf = np.empty(len(self.house_idx))
         self._sbuf = np.empty(len(self.house_idx))
         self.xs = np.asarray(lay.xs, float)
@@ -129,7 +140,7 @@ class CoverageFrames:
         if jit is not None and len(d) and np.isfinite(d).all():
             phi_t = phi.T if phi.T.flags.c_contiguous else np.ascontiguousarray(phi.T)
             cost, house_mass, near, err = jit.grid_terms(
-                phi_t, self.xs, self.ys, self.area, d, self._house, HOUSE_RADIUS**2,
+                phi_t, self.xs, self.ys, self.area, d, self._house_runs, HOUSE_RADIUS**2,
                 np.ascontiguousarray(cent, dtype=float), self._scratch, self._hbuf, self._sbuf)
             return cost, (near / house_mass if house_mass > 0 else math.nan), err
         cost, prot, cell_mass, mx, my = self._frame(phi, d)

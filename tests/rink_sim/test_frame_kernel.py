@@ -111,6 +111,8 @@ VEL = np.array([[1.0, 0.5], [-0.5, 0.2], [0.0, 0.0], [0.3, -1.0], [-2.0, 0.1]])
     ("on cell centres", [[10.05, 12.05], [15.05, 15.05], [20.05, 8.05], [4.05, 20.05],
                          [25.05, 25.05]]),
     ("two on one spot", [[10.0, 12.0], [10.0, 12.0], [20.0, 20.0]]),  # a tie in every cell
+    # ties inside the kernel's two-defender pass: its first comparison and its second
+    ("three on one spot", [[20.0, 20.0], [10.0, 12.0], [10.0, 12.0], [10.0, 12.0]]),
     ("bisector through centres", [[10.0, 13.05], [10.0, 17.05], [20.0, 15.0]]),
     ("mirrored in x", [[13.05, 15.0], [17.05, 15.0]]),
     ("off the grid", [[-5.0, 15.0], [40.0, -3.0], [15.0, 15.0]]),
@@ -145,7 +147,7 @@ def test_empty_house_gives_nan(jit):
     geom = rink.density_geometry(prm)
     cov = CoverageFrames(DensityGrid(rink.outline, prm, geom), geom)
     cov.house_idx = cov.house_idx[:0]  # a house of no cells holds no mass
-    cov._house[:] = False
+    cov._house_runs = cov._house_runs[:0]
     d = np.array([[5.0, 5.0], [25.0, 25.0]])
     cent = true_centroids(cov, ATT, VEL, None, d)
     check(cov, jit, ATT, VEL, None, d, cent)
@@ -164,6 +166,45 @@ def test_grid_terms_hypothesis(cover, d, att, holder, snap):
     vel = np.zeros_like(att)
     cent = true_centroids(cover, att, vel, h, d)
     check(cover, jit_module(), att, vel, h, d, cent)
+
+
+def with_house(cov: CoverageFrames, mask: np.ndarray) -> CoverageFrames:
+    """``cov`` with the (ny, nx) ``mask`` as its house, in both the reference and the kernel."""
+    cov.house_idx = np.flatnonzero(mask)
+    cov._house_runs = frame_terms.house_runs(mask)
+    cov._hbuf = np.empty(len(cov.house_idx))
+    cov._sbuf = np.empty(len(cov.house_idx))
+    return cov
+
+
+def test_house_runs_are_the_masks_cells_in_order():
+    rng = np.random.default_rng(7)
+    for mask in (np.zeros((3, 4), bool), np.ones((3, 4), bool), rng.random((9, 13)) < 0.5,
+                 np.eye(5, dtype=bool), np.array([[True, False, True, True, False, True]])):
+        runs = frame_terms.house_runs(mask)
+        assert runs.dtype == np.int64 and runs.shape[1:] == (3,)
+        cells = [r * mask.shape[1] + c for r, c0, c1 in runs for c in range(c0, c1)]
+        assert cells == np.flatnonzero(mask).tolist()
+        assert all(c0 < c1 for _, c0, c1 in runs)
+
+
+def test_a_house_of_many_runs_a_row(jit):
+    # the paper's house is one run a row; the kernel's gather must hold for any shape: several
+    # runs a row, runs at either edge, empty and full rows, in every row's cell order
+    prm = Params()
+    rink = Rink.from_preset("paper")
+    geom = rink.density_geometry(prm)
+    ny, nx = DensityGrid(rink.outline, prm, geom).layout.shape
+    rng = np.random.default_rng(3)
+    mask = rng.random((ny, nx)) < 0.3
+    mask[:, 0] = mask[:, -1] = True
+    mask[5] = False
+    mask[6] = True
+    cov = with_house(CoverageFrames(DensityGrid(rink.outline, prm, geom), geom), mask)
+    assert max(np.bincount(cov._house_runs[:, 0])) > 3
+    for d in ([[10.0, 12.0], [20.0, 20.0], [4.0, 27.0]], [[15.05, 15.05]]):
+        d = np.asarray(d)
+        check(cov, jit, ATT, VEL, 1, d, true_centroids(cov, ATT, VEL, 1, d))
 
 
 # ---------------------------------------------------------------- real frames
