@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from controllers.safety_jit import njit
+from controllers.simd_jit import lanes8_products
 
 USE = True
 """False: never use the compiled cells (the tests set it to run numpy's code beside them)."""
@@ -56,40 +57,13 @@ def _block2(a: np.ndarray, lo: int, n: int, ys: np.ndarray, row0: int
             res += a[i]
             rey += a[i] * ys[i - row0]
         return res, rey
-    y = ys[lo - row0:lo - row0 + n]
-    b = a[lo:lo + n]
-    r0, r1, r2, r3 = b[0], b[1], b[2], b[3]
-    r4, r5, r6, r7 = b[4], b[5], b[6], b[7]
-    q0, q1, q2, q3 = b[0] * y[0], b[1] * y[1], b[2] * y[2], b[3] * y[3]
-    q4, q5, q6, q7 = b[4] * y[4], b[5] * y[5], b[6] * y[6], b[7] * y[7]
-    i = 8
-    m = n - n % 8
-    while i < m:
-        v0, v1, v2, v3 = b[i], b[i + 1], b[i + 2], b[i + 3]
-        v4, v5, v6, v7 = b[i + 4], b[i + 5], b[i + 6], b[i + 7]
-        r0 += v0
-        r1 += v1
-        r2 += v2
-        r3 += v3
-        r4 += v4
-        r5 += v5
-        r6 += v6
-        r7 += v7
-        q0 += v0 * y[i]
-        q1 += v1 * y[i + 1]
-        q2 += v2 * y[i + 2]
-        q3 += v3 * y[i + 3]
-        q4 += v4 * y[i + 4]
-        q5 += v5 * y[i + 5]
-        q6 += v6 * y[i + 6]
-        q7 += v7 * y[i + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    rey = ((q0 + q1) + (q2 + q3)) + ((q4 + q5) + (q6 + q7))
-    while i < n:
-        res += b[i]
-        rey += b[i] * y[i]
-        i += 1
+    m = n - n % 8  # eight accumulators, one vector lane each (controllers.simd_jit)
+    t = lanes8_products(a, lo, m, ys, lo - row0)
+    res = ((t[0] + t[1]) + (t[2] + t[3])) + ((t[4] + t[5]) + (t[6] + t[7]))
+    rey = ((t[8] + t[9]) + (t[10] + t[11])) + ((t[12] + t[13]) + (t[14] + t[15]))
+    for i in range(lo + m, lo + n):
+        res += a[i]
+        rey += a[i] * ys[i - row0]
     return res, rey
 
 

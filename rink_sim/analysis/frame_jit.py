@@ -35,6 +35,7 @@ import math
 import numpy as np
 
 from controllers.safety_jit import ENABLED, njit
+from controllers.simd_jit import lanes8
 
 __all__ = ["ENABLED", "cached", "grid_terms", "pairwise"]
 
@@ -50,24 +51,11 @@ def _block(a: np.ndarray, lo: int, n: int) -> float:
         for i in range(lo, lo + n):
             res += a[i]
         return res
-    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-    i = lo + 8
-    m = lo + n - n % 8
-    while i < m:
-        r0 += a[i]
-        r1 += a[i + 1]
-        r2 += a[i + 2]
-        r3 += a[i + 3]
-        r4 += a[i + 4]
-        r5 += a[i + 5]
-        r6 += a[i + 6]
-        r7 += a[i + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < lo + n:
+    m = n - n % 8  # eight accumulators, one vector lane each (controllers.simd_jit)
+    t = lanes8(a, lo, m)
+    res = ((t[0] + t[1]) + (t[2] + t[3])) + ((t[4] + t[5]) + (t[6] + t[7]))
+    for i in range(lo + m, lo + n):
         res += a[i]
-        i += 1
     return res
 
 
