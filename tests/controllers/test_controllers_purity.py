@@ -21,6 +21,8 @@ IO_METHODS = {
     "savez_compressed", "save", "load", "genfromtxt", "memmap",
 }
 IO_MODULES = {"os", "shutil", "pathlib", "io", "tempfile", "pickle", "json", "csv", "sqlite3"}
+IR_BUILDER = "builder"
+"""The name simd_jit gives llvmlite's IR builder, whose ``load`` is a machine load, not a file."""
 
 
 def test_sources_found() -> None:
@@ -52,6 +54,8 @@ def test_no_file_io(path: Path) -> None:
         if isinstance(f, ast.Name):
             assert f.id not in IO_CALLS, f"{path.name}:{node.lineno} calls {f.id}()"
         elif isinstance(f, ast.Attribute):
+            if isinstance(f.value, ast.Name) and f.value.id == IR_BUILDER:
+                continue
             assert f.attr not in IO_METHODS, f"{path.name}:{node.lineno} calls .{f.attr}()"
 
 
