@@ -4,6 +4,8 @@ Both enter through :func:`console`, so they behave alike:
 
 * a Ctrl-C while the modules are still being imported (the first fraction of a second) gets the
   same one line as later, not a traceback;
+* garbage collection is off while the command starts (:mod:`rink_sim.gcstart`): ``run`` turns
+  it back on just before the first frame, every other command before it begins;
 * after an interrupt (exit 129/130/143) the process ends with ``os._exit`` once the output is
   flushed: the command has cleaned up already, and CPython would otherwise turn a
   KeyboardInterrupt that once crossed a C extension's ``PyRun_String`` boundary into death by
@@ -15,11 +17,13 @@ import os
 import sys
 from typing import NoReturn
 
+from rink_sim import gcstart
 from rink_sim.interrupts import end_startup
 
 
 def console() -> NoReturn:
     """Run the CLI on ``sys.argv`` and end the process with its exit status."""
+    gcstart.pause()
     try:
         from rink_sim.cli.main import main
     except KeyboardInterrupt:

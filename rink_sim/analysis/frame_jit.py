@@ -37,7 +37,7 @@ import numpy as np
 from controllers.safety_jit import ENABLED, njit
 from controllers.simd_jit import lanes8
 
-__all__ = ["ENABLED", "cached", "grid_terms", "pairwise"]
+__all__ = ["ENABLED", "cached", "grid_terms", "load", "pairwise"]
 
 PW_BLOCKSIZE = 128
 """numpy's block size of the pairwise sum (``loops_utils.h.src``)."""
@@ -214,6 +214,17 @@ def grid_terms(phi_t: np.ndarray, xs: np.ndarray, ys: np.ndarray, area: float,
             if math.isfinite(cent[i, 1]):
                 err = max(err, abs(my[i] / cm[i] - cent[i, 1]))
     return cost, house_mass, near, err
+
+
+def load() -> None:
+    """Load :func:`grid_terms`' machine code now, by calling it on a frame of one cell with
+    arguments of the types a run passes: numba sets up its compiler's target and reads the
+    cache on a kernel's first call (~0.35 s), which the metrics process does while it sets up
+    (:class:`rink_sim.runs.metricworker.Meter`), with collection still paused
+    (:mod:`rink_sim.gcstart`), rather than on its first frame."""
+    grid_terms(np.zeros((1, 1), np.float32), np.zeros(1), np.zeros(1), 1.0, np.zeros((1, 2)),
+               np.zeros((0, 3), np.int64), 1.0, np.zeros((1, 2)), np.empty(1), np.empty(0),
+               np.empty(0))
 
 
 def cached() -> bool:

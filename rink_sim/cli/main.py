@@ -20,7 +20,7 @@ import traceback
 import warnings
 from collections.abc import Sequence
 
-from rink_sim import atomic, interrupts
+from rink_sim import atomic, gcstart, interrupts
 from rink_sim.cli import analysis, batch, bdc, calibrate, params, report, run, stress
 from rink_sim.cli.common import Parser, one_line
 from rink_sim.errors import RinkSimError
@@ -98,6 +98,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.simplefilter("default" if args.debug else "ignore")
         warnings.simplefilter("error", RuntimeWarning)
         try:
+            if getattr(args, "func", None) is not run.cmd_run:  # it resumes at its first frame
+                gcstart.resume()
             return int(args.func(args))
         except RinkSimError as e:
             _say(f"rink_sim: error: {e}")

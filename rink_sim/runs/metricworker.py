@@ -33,12 +33,14 @@ def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO) -> None:
     """Every metric of the frames of the feed, batch after batch as they come, then (with real
     defenders) the matched chart, each written to ``out`` as soon as it is ready; with the
     set-up's ``measure`` False only the trace's rows."""
+    from rink_sim import gcstart
     from rink_sim.render.feed import read_feed
     from rink_sim.runs.metricproc import TraceDone
 
     batches = read_feed(ring, ctrl, ack)
     setup: dict[str, Any] = next(batches)
     meter = Meter(setup) if setup.get("measure", True) else None
+    gcstart.resume()  # set up: collect what the frames allocate (rink_sim.gcstart)
     trace: TraceRows | None = None
     ids = tuple(setup["scene"].attacker_ids)
     for msg in batches:
@@ -71,6 +73,8 @@ class Meter:
         self.scene, self.prm = setup["scene"], Params.from_dict(setup["params"])
         self.chart = bool(setup["chart"])
         jit = kernel()  # numba and the cached kernel load now, while the parent simulates
+        if jit is not None:
+            jit.load()
         if self.chart:
             from rink_sim.analysis.charts import _matplotlib
 
@@ -182,8 +186,10 @@ def _send(out: BinaryIO, answer: Any) -> None:
 
 
 def main(argv: list[str]) -> int:
+    from rink_sim import gcstart
     from rink_sim.interrupts import worker_init
 
+    gcstart.pause()  # until the set-up is done (evaluate_feed)
     worker_init()
     out = os.dup(1)  # the answer's channel; stray prints go to stderr
     os.dup2(2, 1)

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from controllers.params import Params
+from rink_sim import gcstart
 from rink_sim._version import __version__
 from rink_sim.analysis.facing import FacingCounter
 from rink_sim.defences import DefenceSpec, defence_world, make_defence
@@ -191,6 +192,7 @@ def run_scene(
                     raise ConfigError(
                         f"--snapshot {outputs.snapshot_t} s is outside the run [0, {t_max:.2f}] s"
                     )
+            gcstart.resume()  # the CLI's start-up is over (rink_sim.gcstart; else nothing)
             start = time.perf_counter()
             with contextlib.ExitStack() as stack:
                 writer = trace_writer if trace_writer is not None else TraceWriter

@@ -258,3 +258,13 @@ def test_short_runs_skip_numba_unless_loaded(monkeypatch):
     monkeypatch.setattr(frame_terms, "USE_KERNEL", False)
     assert frame_terms.kernel() is None
     assert math.isinf(centroid_error(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros((2, 2))))
+
+
+def test_load_readies_the_very_overload_a_run_calls(jit, cover):
+    # frame_jit.load() exists to take numba's first-call cost during set-up: it must load the
+    # overload a run then uses, not one of its own (a second would be compiled on the first frame)
+    jit.load()
+    loaded = set(jit.grid_terms.signatures)
+    d = np.array([[10.0, 12.0], [20.0, 20.0]])
+    cover.grid_terms(ATT, VEL, 1, d, None, true_centroids(cover, ATT, VEL, 1, d), jit=jit)
+    assert set(jit.grid_terms.signatures) == loaded
