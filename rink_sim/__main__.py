@@ -4,6 +4,10 @@ Both enter through :func:`console`, so they behave alike:
 
 * a Ctrl-C while the modules are still being imported (the first fraction of a second) gets the
   same one line as later, not a traceback;
+* the objects left when the command returns are frozen (``gc.freeze``) before the interpreter
+  exits: its final collections would otherwise walk every object of numpy, scipy, numba and the
+  rest once more (~0.3 s after a run's outputs are written, with nothing left to free that the
+  exit does not free anyway);
 * after an interrupt (exit 129/130/143) the process ends with ``os._exit`` once the output is
   flushed: the command has cleaned up already, and CPython would otherwise turn a
   KeyboardInterrupt that once crossed a C extension's ``PyRun_String`` boundary into death by
@@ -11,6 +15,7 @@ Both enter through :func:`console`, so they behave alike:
 """
 
 import contextlib
+import gc
 import os
 import sys
 from typing import NoReturn
@@ -33,6 +38,7 @@ def console() -> NoReturn:
             with contextlib.suppress(Exception):
                 stream.flush()
         os._exit(code)
+    gc.freeze()
     sys.exit(code)
 
 
