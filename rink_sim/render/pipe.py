@@ -1,14 +1,20 @@
 """Writing frames into ffmpeg's stdin from the drawing thread, without a thread.
 
-On Linux a frame is packed once into RGB bytes (Pillow's ``raw`` encoder, as for a file) and
-handed to the pipe with ``vmsplice(2)``: the pipe takes references to those pages instead of a
-copy, and ffmpeg's read copies them out, so the kernel's copy of every frame into pipe pages
-(~0.4 ms of system time for a 1280x720 frame, of the ~1 ms that writing it cost) is gone. The
-bytes of a frame are kept until ffmpeg has read past them (the bytes handed over less the pipe's
-fill level, ``FIONREAD``): pages the pipe still refers to are never freed, let alone reused, and
+A frame goes to ffmpeg as Pillow keeps an RGB pixel in memory: four bytes, R, G, B and one
+unused (ffmpeg's ``rgb0``, :data:`RAWMODE`), so taking a frame's bytes is a copy of its rows
+rather than packing every pixel into three (~0.1 ms instead of ~0.45 ms for 1280x720), and
+ffmpeg converts ``rgb0`` to yuv420p with fewer instructions than ``rgb24``; the pictures, and so
+the MP4, are the same.
+
+On Linux a frame is taken once into bytes (Pillow's ``raw`` encoder, as for a file) and handed
+to the pipe with ``vmsplice(2)``: the pipe takes references to those pages instead of a copy,
+and ffmpeg's read copies them out, so the kernel's copy of every frame into pipe pages (~0.4 ms
+of system time for a 1280x720 frame, of the ~1 ms that writing it cost) is gone. The bytes of a
+frame are kept until ffmpeg has read past them (the bytes handed over less the pipe's fill
+level, ``FIONREAD``): pages the pipe still refers to are never freed, let alone reused, and
 :meth:`FramePipe.flush` waits for the pipe to be empty. Where ``vmsplice`` is missing or
 refused, each frame goes into the pipe straight from Pillow's memory (its ``raw`` encoder writes
-packed RGB rows to the file descriptor with the GIL released). Either way ffmpeg reads the very
+the rows to the file descriptor with the GIL released). Either way ffmpeg reads the very
 same bytes, and the writes happen on the thread that draws, so no second Python thread competes
 for the GIL -- a feeder thread did, and every hand-over of the GIL stalled the simulation's next
 pymunk call by a scheduler time slice on a busy machine.
@@ -52,9 +58,14 @@ except ImportError:  # not on POSIX
     fcntl = None  # type: ignore[assignment]
     termios = None  # type: ignore[assignment]
 
+RAWMODE = "RGBX"
+"""Pillow's raw mode of the bytes of a frame: its own layout of an RGB pixel (ffmpeg's ``rgb0``,
+:data:`rink_sim.render.video.PIX_FMT`)."""
+BYTES_PER_PIXEL = 4
+
 PIPE_BYTES = 1 << 20
 """The pipe to ffmpeg is grown to this where allowed (Linux's limit for a process without
-privileges): a 1280x720 frame then goes through in three writes instead of 43."""
+privileges): a 1280x720 frame then goes through in four writes instead of 57."""
 
 BACKLOG = 4
 """Frames that may wait for room in the pipe before drawing waits for ffmpeg."""
@@ -94,10 +105,10 @@ class FramePipe:
         return self._splicer is not None
 
     def write_image(self, image: Image.Image) -> None:
-        """Queue ``image`` (mode RGB) as packed RGB rows (ffmpeg's ``rawvideo rgb24``) and write
+        """Queue ``image`` (mode RGB) as :data:`RAWMODE` rows (ffmpeg's ``rawvideo rgb0``) and write
         what fits; wait for ffmpeg only when :data:`BACKLOG` frames are already waiting."""
         if self.capacity is None:  # no fill level to wait on: Python's own write
-            self.stream.write(image.tobytes())
+            self.stream.write(image.tobytes("raw", RAWMODE))
             return
         self._backlog.append((image, _pack(image) if self._splicer is not None else None, 0))
         self._drain(wait=len(self._backlog) > BACKLOG)
@@ -175,7 +186,7 @@ class FramePipe:
         while the pipe has no room for the band."""
         assert self.capacity is not None
         w, h = image.size
-        row = 3 * w
+        row = BYTES_PER_PIXEL * w
         band = max(1, min(h - y0, self.capacity // row))  # rows: always fit an empty pipe
         if self.capacity - _queued(self.fd) < band * row:
             return None
@@ -223,15 +234,16 @@ def _vmsplice() -> Splicer | None:
 
 
 def _pack(image: Image.Image) -> bytes:
-    """``image`` (mode RGB) as packed RGB rows, in one piece (``tobytes`` without its join)."""
+    """``image`` (mode RGB) as :data:`RAWMODE` rows, in one piece (``tobytes`` without its
+    join)."""
     image.load()
     w, h = image.size
-    encoder = Image._getencoder(image.mode, "raw", ("RGB", 0, 1))
+    encoder = Image._getencoder(image.mode, "raw", (RAWMODE, 0, 1))
     try:
         encoder.setimage(image.im, (0, 0, w, h))
         chunks = []
         while True:
-            _, code, data = encoder.encode(max(1, 3 * w * h))
+            _, code, data = encoder.encode(max(1, BYTES_PER_PIXEL * w * h))
             chunks.append(data)
             if code:
                 break
@@ -243,10 +255,10 @@ def _pack(image: Image.Image) -> bytes:
 
 
 def _write_rows(image: Image.Image, fd: int, y0: int, y1: int) -> None:
-    """Rows ``y0 <= y < y1`` of ``image`` as packed RGB to ``fd`` (Pillow's raw encoder, as
+    """Rows ``y0 <= y < y1`` of ``image`` as :data:`RAWMODE` to ``fd`` (Pillow's raw encoder, as
     ``ImageFile._save`` drives it for a real file)."""
     image.load()
-    encoder = Image._getencoder(image.mode, "raw", ("RGB", 0, 1))
+    encoder = Image._getencoder(image.mode, "raw", (RAWMODE, 0, 1))
     try:
         encoder.setimage(image.im, (0, y0, image.size[0], y1))
         code = encoder.encode_to_file(fd, PIPE_BYTES)  # an OSError if write() fails

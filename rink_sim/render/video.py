@@ -44,6 +44,10 @@ from rink_sim.errors import ConfigError, OutputError
 from rink_sim.render import style as st
 from rink_sim.render.pipe import FramePipe
 
+PIX_FMT = "rgb0"
+"""ffmpeg's name of the frames' pixels on its stdin: R, G, B and an unused byte, Pillow's own
+layout (:data:`rink_sim.render.pipe.RAWMODE`); x264 gets the same yuv420p as from ``rgb24``."""
+
 MACRO_BLOCK = 16
 """Frame width and height must be multiples of this (H.264 macroblocks, yuv420p chroma)."""
 
@@ -96,13 +100,14 @@ class Mp4Writer:
         self._log: Any = None
 
     def ffmpeg_command(self, out: Path) -> list[str]:
-        """The ffmpeg command line: raw RGB frames on stdin, H.264 / yuv420p MP4 at ``out``."""
+        """The ffmpeg command line: raw RGB frames on stdin (:data:`PIX_FMT`), H.264 /
+        yuv420p MP4 at ``out``."""
         import imageio_ffmpeg
 
         w, h = self.size
         # +faststart: the index goes first, so a browser starts playing before the end
         return [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-f", "rawvideo", "-vcodec", "rawvideo",
-                "-s", f"{w}x{h}", "-pix_fmt", "rgb24", "-r", _rate(self.fps), "-i", "-", "-an",
+                "-s", f"{w}x{h}", "-pix_fmt", PIX_FMT, "-r", _rate(self.fps), "-i", "-", "-an",
                 "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-v", "error",
                 "-preset", self.preset, "-crf", str(self.crf), "-movflags", "+faststart",
                 str(out)]
@@ -149,7 +154,9 @@ class Mp4Writer:
 
     def append(self, image: np.ndarray | Image.Image) -> None:
         """Encode one frame: a (height, width, 3) uint8 array or an RGB image of :attr:`size`
-        (``Renderer.render_image``: written straight from the image's memory)."""
+        (``Renderer.render_image``: written straight from the image's memory; an array is
+        copied into an image first, as ffmpeg reads Pillow's layout of a pixel,
+        :data:`~rink_sim.render.pipe.RAWMODE`)."""
         if self._pipe is None:
             raise OutputError(f"{self._where}: append() outside the 'with' block")
         w, h = self.size
@@ -162,16 +169,8 @@ class Mp4Writer:
             raise ConfigError(f"{self._where}: frame {self.frames_written} has shape "
                               f"{image.shape} {image.dtype}; allowed ({h}, {w}, 3) uint8")
         pipe = self._pipe
-        if isinstance(image, Image.Image):
-            self._write(lambda: pipe.write_image(image))
-        else:
-            frame = np.ascontiguousarray(image)
-
-            def write_array() -> None:
-                pipe.flush()  # the images before it first
-                pipe.stream.write(frame.data)
-
-            self._write(write_array)
+        frame = image if isinstance(image, Image.Image) else Image.fromarray(image, "RGB")
+        self._write(lambda: pipe.write_image(frame))
         self.frames_written += 1
 
     def input_fd(self) -> int:

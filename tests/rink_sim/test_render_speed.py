@@ -23,7 +23,7 @@ from rink_sim.errors import ConfigError
 from rink_sim.render import geometry
 from rink_sim.render import style as st
 from rink_sim.render.geometry import PixelTransform, density_layout
-from rink_sim.render.pipe import BACKLOG, FramePipe, _pack
+from rink_sim.render.pipe import BACKLOG, RAWMODE, FramePipe, _pack
 from rink_sim.render.renderer import Renderer, RenderOptions
 from rink_sim.render.rink import build_static_layers
 from rink_sim.render.video import Mp4Writer
@@ -140,7 +140,7 @@ def _frames(n: int, size: tuple[int, int] = (160, 90)) -> list[Image.Image]:
 
 
 def _sha1(frames: list[Image.Image]) -> str:
-    return hashlib.sha1(b"".join(im.tobytes() for im in frames)).hexdigest()
+    return hashlib.sha1(b"".join(im.tobytes("raw", RAWMODE) for im in frames)).hexdigest()
 
 
 @pytest.mark.parametrize("splice", [None, False])
@@ -164,7 +164,10 @@ def test_a_refused_vmsplice_writes_the_frames_instead():
 
 def test_a_frame_packs_to_its_bytes():
     for im in _frames(2, (161, 7)):
-        assert _pack(im) == im.tobytes()
+        packed = _pack(im)
+        assert packed == im.tobytes("raw", RAWMODE)
+        pixels = np.frombuffer(packed, dtype=np.uint8).reshape(7, 161, 4)
+        assert np.array_equal(pixels[..., :3], np.asarray(im))  # ffmpeg's rgb0: R, G, B, unused
 
 
 def test_frames_are_spliced_into_a_pipe_on_linux_only_when_asked():
