@@ -63,7 +63,7 @@ class HeatLayer:
         # a frame's table indices and colours are written into these (views of their first
         # h·w entries), not into new arrays: no allocation, no fresh pages a frame
         n = self.keep.width * self.keep.height
-        self._index = np.empty(n, dtype=np.intp)
+        self._index = np.empty(n, dtype=np.uint16)  # of the codes' type (_table)
         self._rgbx = np.empty(n, dtype=np.uint32)
 
     def blend(self, background: Image.Image, level: Image.Image, keep: Image.Image) -> None:
@@ -104,10 +104,14 @@ class HeatLayer:
         ox, oy = self.box[:2]
         level = np.asarray(big)
         where = codes[box[1] - oy:box[3] - oy, box[0] - ox:box[2] - ox]
+        if self._index.dtype != codes.dtype:
+            self._index = np.empty(self._index.size, dtype=codes.dtype)
         index = self._index[:level.size].reshape(level.shape)
         np.add(where, level, out=index)
         rgbx = self._rgbx[:level.size].reshape(level.shape)  # packed R, G, B, X bytes
-        table.take(index, mode="clip", out=rgbx)
+        # every index is in range (256 x pair + level): "wrap" never wraps, and numpy's take
+        # runs it faster than "clip"
+        table.take(index, mode="wrap", out=rgbx)
         img.paste(Image.frombytes("RGB", big.size, rgbx, "raw", "RGBX"), box[:2])
 
     def _table(self, background: Image.Image) -> tuple[Image.Image, np.ndarray, np.ndarray]:
@@ -129,8 +133,11 @@ class HeatLayer:
                    Image.fromarray((np.repeat(pairs, 256) & 255).astype(np.uint8)[None, :], "L"))
         rgbx = np.full((n * 256, 4), 255, dtype=np.uint8)
         rgbx[:, :3] = np.asarray(strip)[0]
-        # intp: numpy's take converts other index types first
-        codes = which.reshape(self.keep.height, self.keep.width).astype(np.intp) * 256
+        # the narrowest type that holds every index: adding a frame's levels to uint16 codes
+        # moves a quarter of the bytes of intp ones, more than numpy's take then spends
+        # converting the indices to intp
+        kind = np.uint16 if n * 256 <= 1 << 16 else np.intp
+        codes = which.reshape(self.keep.height, self.keep.width).astype(kind) * kind(256)
         entry = (background, codes, rgbx.view(np.uint32).ravel())
         self._tables[id(background)] = entry
         return entry
