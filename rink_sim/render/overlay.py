@@ -6,10 +6,12 @@ The bars are static except the clock, so :func:`draw_bars` runs once per rendere
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Callable
 
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 from rink_sim.render import style as st
 from rink_sim.render.geometry import LEGEND_ROW, Layout
@@ -239,13 +241,42 @@ def _legend(img: Image.Image, layout: Layout, options: RenderOptions, with_ghost
 
 
 def draw_clock(img: Image.Image, layout: Layout, t: float, frame: int) -> None:
-    """Write the clock (and the frame number, small) centred in the title bar."""
+    """Write the clock (and the frame number, small) centred in the title bar.
+
+    The clock reads the same for three frames at 30 fps: its text is rendered once
+    (:func:`_text_mask`) and laid on each frame as ``ImageDraw.text`` lays it, its colour
+    through that coverage; the frame number changes every frame and is drawn as text."""
     u = layout.unit
-    d = ImageDraw.Draw(img)
     mid = layout.top / 2
     cx = layout.width * 0.62
-    f = st.font(_px(24, u), True)
-    d.text((cx, mid), format_clock(t), fill=st.BAR_TEXT, font=f, anchor="mm")
-    w = d.textlength(format_clock(t), font=f)
-    d.text((cx + w / 2 + 10 * u, mid + 2 * u), f"frame {frame}", fill=st.BAR_MUTED,
-           font=st.font(_px(12, u)), anchor="lm")
+    mask, corner, w = _text_mask(format_clock(t), st.font(_px(24, u), True), cx, mid, "mm")
+    img.paste(st.BAR_TEXT, (*corner, corner[0] + mask.width, corner[1] + mask.height), mask)
+    ImageDraw.Draw(img).text((cx + w / 2 + 10 * u, mid + 2 * u), f"frame {frame}",
+                             fill=st.BAR_MUTED, font=st.font(_px(12, u)), anchor="lm")
+
+
+@functools.lru_cache(maxsize=4)
+def _text_mask(text: str, font: ImageFont.FreeTypeFont | ImageFont.ImageFont, x: float, y: float,
+               anchor: str) -> tuple[Image.Image, tuple[int, int], float]:
+    """``text`` written at ``(x, y)`` of a frame: its coverage (L, 0 around it; the box may
+    reach past the frame, which a paste clips), the frame pixel of the coverage's top-left
+    corner, and the text's length (``textlength``).
+
+    ``ImageDraw.text`` fills its ink through the glyphs' coverage, the very operation a paste
+    of a colour through a mask is (Pillow's ``ImagingFill2``), and writing the text in 255 onto
+    black gives that coverage unchanged; the text is written here at the same fractional
+    position: the offset is whole pixels and at most ``(x, y)`` themselves, so ``x - x0`` is
+    exact and the glyphs are rasterised the same way."""
+    # a box the text fits in whatever the anchor (a text box would load every glyph once
+    # more): a font size per character and two either side across, two sizes up and down
+    size = int(getattr(font, "size", 24))
+    rx, ry = (len(text) + 2) * size, 2 * size
+    x0, y0 = max(0, math.floor(x) - rx), max(0, math.floor(y) - ry)
+    mask = Image.new("L", (math.floor(x) - x0 + rx, math.floor(y) - y0 + ry), 0)
+    draw = ImageDraw.Draw(mask)
+    draw.text((x - x0, y - y0), text, fill=255, font=font, anchor=anchor)
+    length = draw.textlength(text, font=font)
+    ink = mask.getbbox()  # only the pixels the text covers are laid on the frames
+    if ink is None:
+        return mask.crop((0, 0, 0, 0)), (x0, y0), length
+    return mask.crop(ink), (x0 + ink[0], y0 + ink[1]), length

@@ -12,10 +12,11 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
-from PIL import Image, ImageChops
+from PIL import Image, ImageChops, ImageDraw
 
 from controllers.density import DensityGrid
 from controllers.params import Params
@@ -23,6 +24,7 @@ from rink_sim.errors import ConfigError
 from rink_sim.render import geometry
 from rink_sim.render import style as st
 from rink_sim.render.geometry import PixelTransform, density_layout
+from rink_sim.render.overlay import _px, draw_clock, format_clock
 from rink_sim.render.pipe import BACKLOG, RAWMODE, FramePipe, _pack
 from rink_sim.render.renderer import Renderer, RenderOptions
 from rink_sim.render.rink import build_static_layers
@@ -305,3 +307,33 @@ def test_pixel_transform_is_its_formula_bit_for_bit():
     want[..., 1] = tf.y0 - tf.scale * q[..., 1]
     assert tf.to_px(q).tobytes() == want.tobytes()
     assert tf.to_px([1, 2]).tolist() == [tf.x0 + tf.scale, tf.y0 - 2 * tf.scale]
+
+
+def draw_clock_as_text(img: Image.Image, layout: Any, t: float, frame: int) -> None:
+    """The clock written with ``ImageDraw.text`` every frame (the former code): the reference."""
+    u = layout.unit
+    d = ImageDraw.Draw(img)
+    mid, cx = layout.top / 2, layout.width * 0.62
+    f = st.font(_px(24, u), True)
+    d.text((cx, mid), format_clock(t), fill=st.BAR_TEXT, font=f, anchor="mm")
+    w = d.textlength(format_clock(t), font=f)
+    d.text((cx + w / 2 + 10 * u, mid + 2 * u), f"frame {frame}", fill=st.BAR_MUTED,
+           font=st.font(_px(12, u)), anchor="lm")
+
+
+@pytest.mark.parametrize(("width", "view"), [(320, "full"), (1280, "full"), (1920, "full"),
+                                             (1280, "zone")])
+def test_the_clock_laid_from_its_rendered_text_is_the_text_drawn(width, view):
+    """Frame after frame (the clock's text is rendered once per tenth of a second), also over
+    players' marks reaching into the title bar."""
+    rink = Rink.from_preset("paper")
+    r = Renderer(rink, RenderOptions(width=width, view=view), geometry=rink.density_geometry())
+    base = r._background(False, False).copy()
+    ImageDraw.Draw(base).ellipse([base.width * 0.6, 2, base.width * 0.66, r.layout.top],
+                                 fill=(200, 40, 40))
+    for frame in (0, 1, 2, 3, 599, 600, 601, 7199, 36000):
+        t = frame / 30
+        ours, want = base.copy(), base.copy()
+        draw_clock(ours, r.layout, t, frame)
+        draw_clock_as_text(want, r.layout, t, frame)
+        assert np.array_equal(np.asarray(ours), np.asarray(want)), (width, view, frame)
