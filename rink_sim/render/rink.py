@@ -17,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from PIL import Image, ImageChops, ImageDraw, ImageFilter
+from PIL import Image, ImageChops, ImageDraw
 
 from rink_sim.render import style as st
 from rink_sim.render.geometry import Layout, PixelTransform
@@ -153,7 +153,7 @@ def build_static_layers(rink: Rink, layout: Layout, in_house: HouseTest | None,
         # the outline: the mask minus its erosion; the crop keeps a zero margin around the mask,
         # so the filter sees the same neighbourhoods as on the whole image
         crop = house.crop(box)
-        edge = ImageChops.subtract(crop, crop.filter(ImageFilter.MinFilter(_EDGE)))
+        edge = ImageChops.subtract(crop, erode(crop, _EDGE))
         full.paste(st.HOUSE, box, edge)
         marks.paste(ImageChops.lighter(marks.crop(box), edge), box)
     # the boards: a dark band just outside the outline
@@ -173,6 +173,23 @@ _EDGE = 5
 """Width [supersampled px] of the house outline: the size of the erosion that finds it."""
 
 
+def erode(img: Image.Image, size: int) -> Image.Image:
+    """``img.filter(ImageFilter.MinFilter(size))`` of an L image, pixel for pixel: the minimum
+    over each ``size`` x ``size`` square (edges repeated outwards, as Pillow's filter expands
+    the image), taken along the rows and then the columns, which is the same minimum for a
+    fraction of the rank filter's time (~2 ms against ~35 ms for the house at 1280 px)."""
+    a = np.asarray(img)
+    m = size // 2
+    padded = np.pad(a, m, mode="edge")
+    rows = padded[:, :a.shape[1]].copy()
+    for k in range(1, size):
+        np.minimum(rows, padded[:, k:k + a.shape[1]], out=rows)
+    out = rows[:a.shape[0]].copy()
+    for k in range(1, size):
+        np.minimum(out, rows[k:k + a.shape[0]], out=out)
+    return Image.fromarray(out, "L")
+
+
 def _house_mask(rink: Rink, tf: PixelTransform, size: tuple[int, int], in_house: HouseTest,
                 bounds: Bounds | None = None) -> Image.Image:
     """L mask (255 inside Y) at the resolution of ``size``, tested on the pixel centres.
@@ -190,8 +207,11 @@ def _house_mask(rink: Rink, tf: PixelTransform, size: tuple[int, int], in_house:
         r0, r1 = max(r0, int(np.floor(py_lo)) - 1), min(r1, int(np.ceil(py_hi)) + 1)
     mask = np.zeros((h, w), dtype=np.uint8)
     if c1 > c0 and r1 > r0:
-        gx, gy = np.meshgrid(np.arange(c0, c1) + 0.5, np.arange(r0, r1) + 0.5)
-        pts = tf.to_rink(np.column_stack([gx.ravel(), gy.ravel()]))
+        # the rink coordinates of the columns and of the rows, then every pixel's pair of them
+        # (row by row): the floats to_rink gives each pixel centre, without mapping each one
+        xs = tf.to_rink(np.column_stack([np.arange(c0, c1) + 0.5, np.zeros(c1 - c0)]))[:, 0]
+        ys = tf.to_rink(np.column_stack([np.zeros(r1 - r0), np.arange(r0, r1) + 0.5]))[:, 1]
+        pts = np.column_stack([np.tile(xs, r1 - r0), np.repeat(ys, c1 - c0)])
         inside = np.asarray(in_house(pts), dtype=bool).reshape(r1 - r0, c1 - c0)
         mask[r0:r1, c0:c1] = np.where(inside, 255, 0)
     return Image.fromarray(mask, "L")

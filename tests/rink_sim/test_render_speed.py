@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from PIL import Image, ImageChops, ImageDraw
+from PIL import Image, ImageChops, ImageDraw, ImageFilter
 
 from controllers.density import DensityGrid
 from controllers.params import Params
@@ -27,7 +27,7 @@ from rink_sim.render.geometry import PixelTransform, density_layout
 from rink_sim.render.overlay import _px, draw_clock, format_clock
 from rink_sim.render.pipe import BACKLOG, RAWMODE, FramePipe, _pack
 from rink_sim.render.renderer import Renderer, RenderOptions
-from rink_sim.render.rink import build_static_layers
+from rink_sim.render.rink import build_static_layers, erode
 from rink_sim.render.video import Mp4Writer
 from rink_sim.sim.rink import Rink, RinkPreset
 
@@ -337,3 +337,15 @@ def test_the_clock_laid_from_its_rendered_text_is_the_text_drawn(width, view):
         draw_clock(ours, r.layout, t, frame)
         draw_clock_as_text(want, r.layout, t, frame)
         assert np.array_equal(np.asarray(ours), np.asarray(want)), (width, view, frame)
+
+
+def test_erosion_is_pillows_min_filter():
+    """Random masks of every shape from one pixel up, edges included."""
+    rng = np.random.default_rng(8)
+    for _ in range(300):
+        h, w = (int(v) for v in rng.integers(1, 30, 2))
+        a = np.where(rng.random((h, w)) < 0.6, rng.integers(0, 256, (h, w)), 0).astype(np.uint8)
+        im = Image.fromarray(a, "L")
+        for size in (3, 5):
+            assert np.array_equal(np.asarray(erode(im, size)),
+                                  np.asarray(im.filter(ImageFilter.MinFilter(size)))), (h, w)
