@@ -14,7 +14,7 @@ import numpy as np
 from PIL import ImageDraw
 
 from rink_sim.render import style as st
-from rink_sim.render.geometry import PixelTransform, arrow_polygon, ellipse_polygon
+from rink_sim.render.geometry import PixelTransform, ellipse_polygon
 
 if TYPE_CHECKING:
     from rink_sim.sim.frames import TraceFrame
@@ -34,8 +34,9 @@ def tracks(fr: TraceFrame, history: Sequence[TraceFrame], seconds: float
                                    ("att_pos", "attacker_ids", st.ATTACKER)):
         ids = getattr(fr, ids_attr)
         if all(getattr(h, ids_attr) == ids for h in recent):  # the usual case: stack at once
-            track = np.stack([np.asarray(getattr(h, attr), dtype=float) for h in recent]
-                             + [np.asarray(getattr(fr, attr), dtype=float)])
+            # one array of the same floats np.stack of each frame's gives, built in one call
+            track = np.array([getattr(h, attr) for h in recent] + [getattr(fr, attr)],
+                             dtype=float)
         else:  # players came or went
             track = np.full((len(recent) + 1, len(ids), 2), np.nan)
             track[-1] = getattr(fr, attr)
@@ -48,13 +49,22 @@ def tracks(fr: TraceFrame, history: Sequence[TraceFrame], seconds: float
     return out
 
 
-def draw_trail(d: ImageDraw.ImageDraw, px: np.ndarray, colour: st.RGB, width: int) -> None:
-    """One player's trail (pixel points, oldest first) in three parts, older parts fainter."""
-    ok = np.all(np.isfinite(px), axis=1)
-    if ok.sum() < 2 or not ok[-1]:  # no trail for a player absent now
-        return
+def draw_trails(d: ImageDraw.ImageDraw, px: np.ndarray, colour: st.RGB, width: int) -> None:
+    """Each player's trail of a team, ``px`` (T, n, 2) pixel points (oldest first), in three
+    parts, older parts fainter; none for a player absent now. Which samples are present is
+    found for every player at once."""
+    ok = np.all(np.isfinite(px), axis=2)
+    drawn = ((ok.sum(axis=0) >= 2) & ok[-1]).tolist()
+    every = ok.all(axis=0).tolist()
+    for i in range(px.shape[1]):
+        if drawn[i]:
+            _draw_trail(d, px[:, i], colour, width, ok[:, i], every[i])
+
+
+def _draw_trail(d: ImageDraw.ImageDraw, px: np.ndarray, colour: st.RGB, width: int,
+                ok: np.ndarray, every: bool) -> None:
+    """One player's trail, two samples or more (``ok``: present), the last one present."""
     n, chunks = len(px), 3
-    every = bool(ok.all())
     for k in range(chunks):
         lo, hi = (k * (n - 1)) // chunks, ((k + 1) * (n - 1)) // chunks + 1
         tint = _trail_tint(colour, k, chunks)
@@ -81,25 +91,37 @@ def _trail_tint(colour: st.RGB, k: int, chunks: int) -> st.RGB:
     return (r, g, b)
 
 
-def draw_arrow(d: ImageDraw.ImageDraw, a: np.ndarray, b: np.ndarray, radius: float, u: float,
-               colour: st.RGB) -> None:
-    """Arrow from the edge of a player's disc (centre ``a``, ``radius`` px) to ``b`` (pixels).
+def draw_arrows(d: ImageDraw.ImageDraw, a: np.ndarray, b: np.ndarray, radius: float, u: float,
+                colours: Sequence[st.RGB]) -> None:
+    """Arrows from the edge of each player's disc (centre ``a[i]``, ``radius`` px) to ``b[i]``
+    ((k, 2) pixels) in ``colours[i]``, in that order; none where ``b`` lies within 1.3 radii
+    of ``a`` (a slow player: a stub of an arrow would only clutter the disc).
 
-    Nothing is drawn when ``b`` lies within 1.3 radii of ``a`` (a slow player: a stub of an arrow
-    would only clutter the disc).
-    """
+    The shafts and heads of all of them are computed at once, with the operations of one
+    arrow's (and :func:`~rink_sim.render.geometry.arrow_polygon`'s) in their order: the same
+    floats."""
+    a, b = np.asarray(a, dtype=float).reshape(-1, 2), np.asarray(b, dtype=float).reshape(-1, 2)
     v = b - a
-    length = float(np.hypot(v[0], v[1]))
-    if length < radius * 1.3:
-        return
-    direction = v / length
-    start = a + direction * radius * 0.9
-    head = arrow_polygon(start, b, 9.0 * u, 8.0 * u)
-    if head is None:
-        return
-    shaft_end = b - direction * 6.0 * u
-    d.line([tuple(start), tuple(shaft_end)], fill=(*colour, 220), width=max(1, round(2.4 * u)))
-    d.polygon([tuple(p) for p in head], fill=(*colour, 235))
+    length = np.hypot(v[:, 0], v[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):  # the rows not drawn
+        direction = v / length[:, None]
+        start = a + direction * radius * 0.9
+        tip = b - start  # arrow_polygon(start, b, 9 u, 8 u)
+        tip_len = np.hypot(tip[:, 0], tip[:, 1])
+        along = tip / tip_len[:, None]
+        normal = np.column_stack([-along[:, 1], along[:, 0]])
+        base = b - along * np.minimum(9.0 * u, tip_len)[:, None]
+        left, right = base + normal * (8.0 * u) / 2, base - normal * (8.0 * u) / 2
+        shaft_end = b - direction * 6.0 * u
+    # no stub of an arrow (it would only clutter the disc), no head of no length
+    ok = (length >= radius * 1.3) & (tip_len >= 1e-9)
+    width = max(1, round(2.4 * u))
+    for i in np.flatnonzero(ok).tolist():
+        colour = colours[i]
+        d.line([tuple(start[i].tolist()), tuple(shaft_end[i].tolist())], fill=(*colour, 220),
+               width=width)
+        d.polygon([tuple(b[i].tolist()), tuple(left[i].tolist()), tuple(right[i].tolist())],
+                  fill=(*colour, 235))
 
 
 def draw_passcut(d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, fr: TraceFrame,

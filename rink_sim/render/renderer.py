@@ -189,9 +189,11 @@ class Renderer:
             holder = None
 
         if opts.voronoi and len(def_pos):
-            for a, b in voronoi_edges(voronoi_cells(def_pos, self.rink.outline)):
-                d.line(tf.to_px(np.array([a, b])).ravel().tolist(), fill=(*st.VORONOI, 150),
-                       width=max(1, round(1.6 * u)))
+            edges = voronoi_edges(voronoi_cells(def_pos, self.rink.outline))
+            if edges:  # every edge's ends mapped at once: the same floats as one at a time
+                fill, width = (*st.VORONOI, 150), max(1, round(1.6 * u))
+                for seg in tf.to_px(np.array(edges)).reshape(len(edges), 4).tolist():
+                    d.line(seg, fill=fill, width=width)
 
         if opts.passcut and holder is not None:
             semi_minor = max(self.cbf_d, opts.lane_min_width) / 2.0
@@ -200,9 +202,7 @@ class Renderer:
         if opts.trail_seconds > 0 and history:
             width = max(1, round(3.0 * u))
             for track, colour in marks.tracks(fr, history, opts.trail_seconds):
-                px = tf.to_px(track)
-                for i in range(track.shape[1]):
-                    marks.draw_trail(d, px[:, i], colour, width)
+                marks.draw_trails(d, tf.to_px(track), colour, width)
 
         pairs: list[lk.Link] = []
         ghosts = np.zeros((0, 2))
@@ -228,10 +228,11 @@ class Renderer:
                                      "velocities")
                 ends = tf.to_px(pos + vel * opts.arrow_seconds)
                 ok = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(vel), axis=1)
-                for i in np.flatnonzero(ok).tolist():
-                    col = st.DEFENDER if team == "def" else \
-                        st.PUCK_HOLDER if i == holder else st.ATTACKER
-                    marks.draw_arrow(d, px[i], ends[i], self._radius, u, col)
+                which = np.flatnonzero(ok)
+                colours = [st.DEFENDER if team == "def" else
+                           st.PUCK_HOLDER if i == holder else st.ATTACKER
+                           for i in which.tolist()]
+                marks.draw_arrows(d, px[which], ends[which], self._radius, u, colours)
 
         # the puck under the players: hidden while carried (the holder is orange), seen in flight
         if fr.puck is not None and np.all(np.isfinite(fr.puck)):
