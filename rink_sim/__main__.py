@@ -6,6 +6,10 @@ Both enter through :func:`console`, so they behave alike:
   same one line as later, not a traceback;
 * garbage collection is off while the command starts (:mod:`rink_sim.gcstart`): ``run`` turns
   it back on just before the first frame, every other command before it begins;
+* the objects left when the command returns are frozen (``gc.freeze``) before the interpreter
+  exits: its final collections would otherwise walk every object of numpy, scipy, numba and the
+  rest once more (~0.3 s after a run's outputs are written, with nothing left to free that the
+  exit does not free anyway);
 * after an interrupt (exit 129/130/143) the process ends with ``os._exit`` once the output is
   flushed: the command has cleaned up already, and CPython would otherwise turn a
   KeyboardInterrupt that once crossed a C extension's ``PyRun_String`` boundary into death by
@@ -13,6 +17,7 @@ Both enter through :func:`console`, so they behave alike:
 """
 
 import contextlib
+import gc
 import os
 import sys
 from typing import NoReturn
@@ -37,6 +42,7 @@ def console() -> NoReturn:
             with contextlib.suppress(Exception):
                 stream.flush()
         os._exit(code)
+    gc.freeze()
     sys.exit(code)
 
 
