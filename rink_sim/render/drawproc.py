@@ -29,7 +29,8 @@ from types import TracebackType
 from typing import Any
 
 from rink_sim.errors import OutputError
-from rink_sim.render.feed import FeedClosed, FrameFeed, child_ended, stop_child
+from rink_sim.render.drawworker import FFMPEG_STOPPED
+from rink_sim.render.feed import CHILD_ERROR, FeedClosed, FrameFeed, child_ended, stop_child
 from rink_sim.render.video import Mp4Writer
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -139,7 +140,9 @@ class DrawProcess:
             name = signal.Signals(-code).name if -code in signal.valid_signals() else -code
             return OutputError(f"{self._where}: the drawing process died ({name}) {done}")
         ffmpeg = self.writer.ffmpeg_failed()
-        if ffmpeg:
+        # the child's own error comes first: ffmpeg then fails too, on the frame left unfinished
+        own = code == CHILD_ERROR and FFMPEG_STOPPED not in said
+        if ffmpeg and not own:
             return OutputError(f"{self._where}: ffmpeg failed {done}: {ffmpeg}")
         return OutputError(f"{self._where}: the drawing process failed {done} (exit status "
                            f"{code}){': ' + said if said else ''}")

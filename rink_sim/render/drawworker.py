@@ -18,6 +18,11 @@ from __future__ import annotations
 import sys
 from typing import Any
 
+FFMPEG_STOPPED = "ffmpeg stopped reading"
+"""How this process's error line begins its detail when ffmpeg stopped taking frames: ffmpeg's
+failure is then the first cause, any other error line is (and makes ffmpeg fail on the frame it
+left unfinished)."""
+
 
 def draw(ring: int, ctrl: int, ack: int, video: int) -> int:
     """Draw every frame of the feed into ffmpeg's stdin ``video``; the exit status."""
@@ -41,7 +46,7 @@ def draw(ring: int, ctrl: int, ack: int, video: int) -> int:
             try:
                 pipe.write_image(image)
             except OSError as e:
-                raise OSError(f"ffmpeg stopped reading at frame {fr.frame} ({e.strerror or e})"
+                raise OSError(f"{FFMPEG_STOPPED} at frame {fr.frame} ({e.strerror or e})"
                               ) from e
             if snap_path is not None and fr.frame == snap_frame:
                 import numpy as np

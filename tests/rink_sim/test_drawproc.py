@@ -120,6 +120,36 @@ def test_a_failing_child_is_one_clear_error_and_leaves_nothing(tmp_path, finland
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_failing_child_is_the_cause_even_when_ffmpeg_has_failed_first(tmp_path, finland,
+                                                                        frames, monkeypatch):
+    # the child's error leaves a frame unfinished, so ffmpeg fails on it too, and may have
+    # exited by the time the parent looks: the child's error is still the one reported
+    writer, args, size = _writer(tmp_path, finland)
+    monkeypatch.setattr(writer, "ffmpeg_failed", lambda: "Invalid data found")
+    with pytest.raises(OutputError) as err:
+        with writer, DrawProcess(writer, args, size, finland.fps) as dp:
+            dp.send(frames[0])
+            dp.send("not a frame")
+            dp.finish()
+    assert "the drawing process failed" in str(err.value)
+    assert "AttributeError" in str(err.value)
+
+
+def test_ffmpeg_that_stopped_reading_is_the_cause_named(tmp_path, finland, frames):
+    writer, args, size = _writer(tmp_path, finland)
+    with pytest.raises(OutputError, match="ffmpeg failed after") as err:
+        with writer, DrawProcess(writer, args, size, finland.fps) as dp:
+            dp.send(frames[0])
+            assert writer._proc is not None
+            writer._proc.kill()  # the child's next write into ffmpeg's stdin fails
+            writer._proc.wait()
+            for fr in frames[1:]:
+                dp.send(fr)
+            dp.finish()
+    assert "\n" not in str(err.value)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_killed_child_is_a_clear_error_not_a_hang(tmp_path, finland, frames):
     writer, args, size = _writer(tmp_path, finland)
     with pytest.raises(OutputError, match=r"the drawing process died \(SIGKILL\)"):
