@@ -3,8 +3,8 @@
 Every ``import`` in every module counts, also those inside functions and ``TYPE_CHECKING`` blocks:
 a lazy import still ties two modules together. Layers, lowest first (docs/ARCHITECTURE.md):
 
-0. ``rink_sim._version``, ``errors``, ``atomic``, ``progress``, ``guards``, ``interrupts``: shared
-   helpers;
+0. ``rink_sim._version``, ``errors``, ``atomic``, ``progress``, ``guards``, ``interrupts``,
+   ``gcstart``: shared helpers;
 1. ``rink_sim.sim``: rink, scene, world, simulation loop, trace; ``rink_sim.dist``: the task
    engine (in-process, local or remote Dask cluster) that ``stress`` and ``runs`` hand runs to;
 2. ``data``, ``defences``, ``render``, ``analysis``, ``stress``: each uses ``sim``, none another;
@@ -28,7 +28,7 @@ import rink_sim
 
 ROOT = Path(rink_sim.__file__).resolve().parent
 CORE = {"rink_sim._version", "rink_sim.errors", "rink_sim.atomic", "rink_sim.progress",
-        "rink_sim.guards", "rink_sim.interrupts"}
+        "rink_sim.guards", "rink_sim.interrupts", "rink_sim.gcstart"}
 LAYERS: dict[str, int] = {
     "core": 0,
     "rink_sim.sim": 1, "rink_sim.dist": 1,
