@@ -11,11 +11,15 @@ heat box holds only a few dozen distinct (background colour, keep) pairs (ice, t
 the antialiased edges of the markings); :class:`HeatLayer` composites all 256 levels of each pair
 once, with the very Pillow operations the per-frame blend used (opacity lookup, multiply by
 ``keep``, palette colours, masked paste), into a table. A frame is then the resize and one table
-lookup per pixel: the same pixels as blending every frame, at a fraction of the cost.
+lookup per pixel: the same pixels as blending every frame, at a fraction of the cost. Where
+numba's JIT is on, the resize and the lookup are one compiled pass with Pillow's arithmetic
+(:mod:`rink_sim.render.heat_jit`), about half their time; Pillow and numpy do them otherwise,
+and for a grid whose cells are smaller than a pixel.
 """
 
 from __future__ import annotations
 
+from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,6 +33,31 @@ if TYPE_CHECKING:
     from controllers.geometry import GridLayout
 
 Box = tuple[int, int, int, int]
+
+USE_JIT = True
+"""Resize and look up with :mod:`rink_sim.render.heat_jit` where numba's JIT is on (the same
+pixels: False is the reference the tests compare it with)."""
+
+
+def _kernel() -> ModuleType | None:
+    """:mod:`rink_sim.render.heat_jit`, its machine code loaded, when it is to be used; warns
+    (logging) when numba has yet to compile it."""
+    if not USE_JIT:
+        return None
+    try:
+        from rink_sim.render import heat_jit
+    except ImportError:  # pragma: no cover - numba is a dependency; a broken install uses Pillow
+        return None
+    if not heat_jit.ENABLED:
+        return None
+    if not heat_jit.cached():
+        import logging
+
+        logging.getLogger(__name__).warning(
+            "compiling the heatmap's kernel with numba: once per installation, a few seconds; "
+            "later videos load it from the cache")
+    heat_jit.load()
+    return heat_jit
 
 
 class HeatLayer:
@@ -65,6 +94,7 @@ class HeatLayer:
         n = self.keep.width * self.keep.height
         self._index = np.empty(n, dtype=np.uint16)  # of the codes' type (_table)
         self._rgbx = np.empty(n, dtype=np.uint32)
+        self._jit = _kernel()
 
     def blend(self, background: Image.Image, level: Image.Image, keep: Image.Image) -> None:
         """Blend the colours of ``level`` (L, colormap index per pixel) over ``background`` in
@@ -98,21 +128,25 @@ class HeatLayer:
                int(self.row_px[r1]))
         if box[2] <= box[0] or box[3] <= box[1]:
             return
-        big = Image.fromarray(np.ascontiguousarray(idx[r0:r1, c0:c1]), "L").resize(
-            (box[2] - box[0], box[3] - box[1]), Image.Resampling.BILINEAR)
+        cells = np.ascontiguousarray(idx[r0:r1, c0:c1])
+        size = (box[2] - box[0], box[3] - box[1])
         _, codes, table = self._table(background)
         ox, oy = self.box[:2]
-        level = np.asarray(big)
         where = codes[box[1] - oy:box[3] - oy, box[0] - ox:box[2] - ox]
-        if self._index.dtype != codes.dtype:
-            self._index = np.empty(self._index.size, dtype=codes.dtype)
-        index = self._index[:level.size].reshape(level.shape)
-        np.add(where, level, out=index)
-        rgbx = self._rgbx[:level.size].reshape(level.shape)  # packed R, G, B, X bytes
-        # every index is in range (256 x pair + level): "wrap" never wraps, and numpy's take
-        # runs it faster than "clip"
-        table.take(index, mode="wrap", out=rgbx)
-        img.paste(Image.frombytes("RGB", big.size, rgbx, "raw", "RGBX"), box[:2])
+        rgbx = self._rgbx[:size[0] * size[1]].reshape(size[::-1])  # packed R, G, B, X bytes
+        if self._jit is not None and size[0] >= cells.shape[1] and size[1] >= cells.shape[0]:
+            self._jit.heat_rgbx(cells, size[0], size[1], where, table, rgbx)
+        else:
+            level = np.asarray(Image.fromarray(cells, "L").resize(size,
+                                                                  Image.Resampling.BILINEAR))
+            if self._index.dtype != codes.dtype:
+                self._index = np.empty(self._index.size, dtype=codes.dtype)
+            index = self._index[:level.size].reshape(level.shape)
+            np.add(where, level, out=index)
+            # every index is in range (256 x pair + level): "wrap" never wraps, and numpy's
+            # take runs it faster than "clip"
+            table.take(index, mode="wrap", out=rgbx)
+        img.paste(Image.frombytes("RGB", size, rgbx, "raw", "RGBX"), box[:2])
 
     def _table(self, background: Image.Image) -> tuple[Image.Image, np.ndarray, np.ndarray]:
         """For ``background``: each heat-box pixel's code (256 x its (colour, keep) pair) and the

@@ -21,7 +21,7 @@ from PIL import Image, ImageChops, ImageDraw, ImageFilter
 from controllers.density import DensityGrid
 from controllers.params import Params
 from rink_sim.errors import ConfigError
-from rink_sim.render import geometry
+from rink_sim.render import geometry, heat, heat_jit
 from rink_sim.render import style as st
 from rink_sim.render.geometry import PixelTransform, density_layout
 from rink_sim.render.overlay import _px, draw_clock, format_clock
@@ -57,11 +57,16 @@ def blend_each_pixel(renderer: Renderer, background: Image.Image, phi: np.ndarra
     return np.asarray(img)
 
 
+@pytest.mark.parametrize("jit", [True, False])
+@pytest.mark.parametrize("width", [320, 640, 1280])  # cells of ~0.5, ~1 and ~2 pixels
 @pytest.mark.parametrize("view", ["full", "zone"])
-def test_heatmap_table_gives_the_pixels_of_blending_each_pixel(view):
+def test_heatmap_table_gives_the_pixels_of_blending_each_pixel(view, width, jit, monkeypatch):
+    # compiled (rink_sim.render.heat_jit, where the cells are enlarged) or Pillow's resize
+    monkeypatch.setattr(heat, "USE_JIT", jit)
     rink = Rink.from_preset("paper")
     geom = rink.density_geometry()
-    r = Renderer(rink, RenderOptions(width=640, view=view), geometry=geom)
+    r = Renderer(rink, RenderOptions(width=width, view=view), geometry=geom)
+    assert (r._heat._jit is not None) == (jit and heat_jit.ENABLED)
     grid = DensityGrid(rink.outline, Params(), geom)
     rng = np.random.default_rng(3)
     background = r._background(False, False)
