@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.safety_jit import njit
+from controllers.safety_jit import in_cache, njit
 from controllers.simd_jit import lanes8_products
 
 USE = True
@@ -329,10 +329,7 @@ def cached() -> bool:
     """Whether :func:`cell_sums` is in numba's on-disk cache for this source (``cache=True``,
     beside this module or under ``NUMBA_CACHE_DIR``), so a process loads it instead of
     compiling it (~2-3 s)."""
-    try:  # numba's own cache index, keyed by the source file's stamp
-        return bool(cell_sums._cache._cache_file._load_index())
-    except Exception:  # another numba layout: assume cached rather than warn wrongly
-        return True
+    return in_cache(cell_sums)
 
 
 _warned = False

@@ -39,6 +39,19 @@ except ImportError:  # pragma: no cover
     ENABLED = False
 
 
+def in_cache(kernel: Any) -> bool:
+    """Whether numba's on-disk cache (``cache=True``: beside the kernel's module or under
+    ``NUMBA_CACHE_DIR``) holds the compiled ``kernel`` for its source as it is, so a process
+    loads it instead of compiling it; True without numba's JIT (nothing to compile). Every
+    compiled module's ``cached()`` asks this, to warn before a first compilation."""
+    if not ENABLED:
+        return True
+    try:  # numba's own cache index, keyed by the source file's stamp
+        return bool(kernel._cache._cache_file._load_index())
+    except Exception:  # another numba layout: assume cached rather than warn wrongly
+        return True
+
+
 # ------------------------------------------------------------------------- the screen
 @njit(cache=True, nogil=True)
 def screen(x: np.ndarray, un: np.ndarray, att: np.ndarray, vel: np.ndarray,

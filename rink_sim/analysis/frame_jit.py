@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from controllers.safety_jit import ENABLED, njit
+from controllers.safety_jit import ENABLED, in_cache, njit
 from controllers.simd_jit import lanes8
 
 __all__ = ["ENABLED", "cached", "grid_terms", "load", "pairwise"]
@@ -230,9 +230,4 @@ def load() -> None:
 def cached() -> bool:
     """Whether :func:`grid_terms` is in numba's on-disk cache for this source (True without
     numba's JIT: nothing to compile)."""
-    if not ENABLED:
-        return True
-    try:  # numba's own cache index, keyed by the source file's stamp
-        return bool(grid_terms._cache._cache_file._load_index())  # type: ignore[attr-defined]
-    except Exception:  # another numba layout: assume cached rather than warn wrongly
-        return True
+    return in_cache(grid_terms)

@@ -44,10 +44,7 @@ def kernels_cached() -> bool:
         return True
     from controllers import safety_frame
 
-    try:  # numba's own cache index, keyed by the source file's stamp
-        return bool(safety_frame.frame._cache._cache_file._load_index())
-    except Exception:  # another numba layout: assume cached rather than warn wrongly
-        return True
+    return safety_jit.in_cache(safety_frame.frame)
 
 
 def goal_frame_segments(rink: Rink) -> np.ndarray:

@@ -60,16 +60,11 @@ def _load_kernel() -> ModuleType | None:
         from rink_sim.render import heat_jit
     except ImportError:  # pragma: no cover - numba is a dependency; a broken install uses Pillow
         return None
-    if not heat_jit.ENABLED:
-        return None
-    if not heat_jit.cached():
-        import logging
-
-        logging.getLogger(__name__).warning(
-            "compiling the heatmap's kernel with numba: once per installation, a few seconds; "
-            "later videos load it from the cache")
-    heat_jit.load()
-    return heat_jit
+    if heat_jit.ENABLED:
+        heat_jit.warn_if_compiling()
+        heat_jit.load()
+        return heat_jit
+    return None
 
 
 class HeatLayer:

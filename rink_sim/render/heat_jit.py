@@ -30,9 +30,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.safety_jit import ENABLED, njit
+from controllers.safety_jit import ENABLED, in_cache, njit
 
-__all__ = ["ENABLED", "cached", "coefficients", "heat_rgbx", "load"]
+__all__ = ["ENABLED", "cached", "coefficients", "heat_rgbx", "load", "warn_if_compiling"]
 
 PRECISION_BITS = 22
 """Pillow's fixed-point fraction bits for 8-bit resampling (``32 - 8 - 2``)."""
@@ -140,9 +140,14 @@ def load(code_type: type = np.uint16) -> None:
 def cached() -> bool:
     """Whether :func:`heat_rgbx` is in numba's on-disk cache for this source (True without
     numba's JIT)."""
-    if not ENABLED:
-        return True
-    try:  # numba's own cache index, keyed by the source file's stamp
-        return bool(heat_rgbx._cache._cache_file._load_index())  # type: ignore[attr-defined]
-    except Exception:  # another numba layout: assume cached rather than warn wrongly
-        return True
+    return in_cache(heat_rgbx)
+
+
+def warn_if_compiling() -> None:
+    """Warns (logging) when :func:`heat_rgbx` is about to be compiled."""
+    if not cached():
+        import logging
+
+        logging.getLogger(__name__).warning(
+            "compiling the heatmap's kernel with numba: once per installation, a few seconds; "
+            "later videos load it from the cache")
