@@ -278,15 +278,18 @@ def ellipse_polygon(x1: np.ndarray, x2: np.ndarray, semi_minor: float, n: int = 
     return np.column_stack([centre[0] + c * ex - s * ey, centre[1] + s * ex + c * ey])
 
 
-def arrow_polygon(tail: np.ndarray, head: np.ndarray, head_len: float, head_width: float
-                  ) -> np.ndarray | None:
-    """Triangle (3, 2) of an arrowhead pointing at ``head``; None for an arrow shorter than 1e-9."""
-    d = np.asarray(head, dtype=float) - np.asarray(tail, dtype=float)
-    length = float(np.hypot(d[0], d[1]))
-    if length < 1e-9:
-        return None
-    u = d / length
-    n = np.array([-u[1], u[0]])
-    hl = min(head_len, length)
-    base = head - u * hl
-    return np.array([head, base + n * head_width / 2, base - n * head_width / 2])
+def arrow_heads(tails: np.ndarray, heads: np.ndarray, head_len: float, head_width: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles (k, 3, 2) of arrowheads pointing at ``heads`` from ``tails`` ((k, 2) each),
+    the point first, and which of them exist: False for an arrow shorter than 1e-9 (its row is
+    then not a triangle). All k at once, each with the operations of one."""
+    tails = np.asarray(tails, dtype=float).reshape(-1, 2)
+    heads = np.asarray(heads, dtype=float).reshape(-1, 2)
+    d = heads - tails
+    length = np.hypot(d[:, 0], d[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):  # the arrows of no length
+        u = d / length[:, None]
+        n = np.column_stack([-u[:, 1], u[:, 0]])
+        base = heads - u * np.minimum(head_len, length)[:, None]
+        tri = np.stack([heads, base + n * head_width / 2, base - n * head_width / 2], axis=1)
+    return tri, length >= 1e-9

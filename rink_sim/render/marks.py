@@ -14,7 +14,7 @@ import numpy as np
 from PIL import ImageDraw
 
 from rink_sim.render import style as st
-from rink_sim.render.geometry import PixelTransform, ellipse_polygon
+from rink_sim.render.geometry import PixelTransform, arrow_heads, ellipse_polygon
 
 if TYPE_CHECKING:
     from rink_sim.sim.frames import TraceFrame
@@ -98,7 +98,7 @@ def draw_arrows(d: ImageDraw.ImageDraw, a: np.ndarray, b: np.ndarray, radius: fl
     of ``a`` (a slow player: a stub of an arrow would only clutter the disc).
 
     The shafts and heads of all of them are computed at once, with the operations of one
-    arrow's (and :func:`~rink_sim.render.geometry.arrow_polygon`'s) in their order: the same
+    arrow's (and :func:`~rink_sim.render.geometry.arrow_heads`) in their order: the same
     floats."""
     a, b = np.asarray(a, dtype=float).reshape(-1, 2), np.asarray(b, dtype=float).reshape(-1, 2)
     v = b - a
@@ -106,22 +106,16 @@ def draw_arrows(d: ImageDraw.ImageDraw, a: np.ndarray, b: np.ndarray, radius: fl
     with np.errstate(divide="ignore", invalid="ignore"):  # the rows not drawn
         direction = v / length[:, None]
         start = a + direction * radius * 0.9
-        tip = b - start  # arrow_polygon(start, b, 9 u, 8 u)
-        tip_len = np.hypot(tip[:, 0], tip[:, 1])
-        along = tip / tip_len[:, None]
-        normal = np.column_stack([-along[:, 1], along[:, 0]])
-        base = b - along * np.minimum(9.0 * u, tip_len)[:, None]
-        left, right = base + normal * (8.0 * u) / 2, base - normal * (8.0 * u) / 2
         shaft_end = b - direction * 6.0 * u
+    heads, pointed = arrow_heads(start, b, 9.0 * u, 8.0 * u)
     # no stub of an arrow (it would only clutter the disc), no head of no length
-    ok = (length >= radius * 1.3) & (tip_len >= 1e-9)
+    ok = (length >= radius * 1.3) & pointed
     width = max(1, round(2.4 * u))
     for i in np.flatnonzero(ok).tolist():
         colour = colours[i]
         d.line([tuple(start[i].tolist()), tuple(shaft_end[i].tolist())], fill=(*colour, 220),
                width=width)
-        d.polygon([tuple(b[i].tolist()), tuple(left[i].tolist()), tuple(right[i].tolist())],
-                  fill=(*colour, 235))
+        d.polygon([tuple(p) for p in heads[i].tolist()], fill=(*colour, 235))
 
 
 def draw_passcut(d: ImageDraw.ImageDraw, tf: PixelTransform, u: float, fr: TraceFrame,

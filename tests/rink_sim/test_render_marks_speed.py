@@ -8,7 +8,21 @@ from PIL import Image, ImageDraw
 
 from rink_sim.render import marks
 from rink_sim.render import style as st
-from rink_sim.render.geometry import arrow_polygon
+
+
+def arrow_polygon(tail: np.ndarray, head: np.ndarray, head_len: float, head_width: float
+                  ) -> np.ndarray | None:
+    """One arrowhead's triangle, as the renderer computed each (the reference); None for an
+    arrow shorter than 1e-9."""
+    d = np.asarray(head, dtype=float) - np.asarray(tail, dtype=float)
+    length = float(np.hypot(d[0], d[1]))
+    if length < 1e-9:
+        return None
+    u = d / length
+    n = np.array([-u[1], u[0]])
+    hl = min(head_len, length)
+    base = head - u * hl
+    return np.array([head, base + n * head_width / 2, base - n * head_width / 2])
 
 
 def draw_arrow(d: ImageDraw.ImageDraw, a: np.ndarray, b: np.ndarray, radius: float, u: float,
