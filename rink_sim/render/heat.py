@@ -19,6 +19,7 @@ and for a grid whose cells are smaller than a pixel.
 
 from __future__ import annotations
 
+import functools
 from types import ModuleType
 from typing import TYPE_CHECKING
 
@@ -39,22 +40,16 @@ USE_JIT = True
 pixels: False is the reference the tests compare it with)."""
 
 
-_loaded: list[ModuleType | None] = []  # what _kernel found, once it has looked
-
-
 def _kernel() -> ModuleType | None:
     """:mod:`rink_sim.render.heat_jit`, its machine code loaded, when it is to be used; warns
     (logging) when numba has yet to compile it. The drawing process calls it before it waits for
     its set-up (:func:`rink_sim.render.drawworker.draw`), so that importing numba and loading
     the kernel (~0.6 s of its start-up) overlap whatever the parent still does before sending
     it (building the defence)."""
-    if not USE_JIT:
-        return None
-    if not _loaded:
-        _loaded.append(_load_kernel())
-    return _loaded[0]
+    return _load_kernel() if USE_JIT else None
 
 
+@functools.cache  # once a process
 def _load_kernel() -> ModuleType | None:
     try:
         from rink_sim.render import heat_jit
