@@ -21,8 +21,9 @@ IO_METHODS = {
     "savez_compressed", "save", "load", "genfromtxt", "memmap",
 }
 IO_MODULES = {"os", "shutil", "pathlib", "io", "tempfile", "pickle", "json", "csv", "sqlite3"}
-IR_BUILDER = "builder"
-"""The name simd_jit gives llvmlite's IR builder, whose ``load`` is a machine load, not a file."""
+IR_LOAD = ("simd_jit.py", "builder", "load")
+"""simd_jit's call of llvmlite's IR builder (its name there) whose ``load`` emits a machine load,
+not a file read: the one call exempt from the file-I/O check."""
 
 
 def test_sources_found() -> None:
@@ -54,7 +55,7 @@ def test_no_file_io(path: Path) -> None:
         if isinstance(f, ast.Name):
             assert f.id not in IO_CALLS, f"{path.name}:{node.lineno} calls {f.id}()"
         elif isinstance(f, ast.Attribute):
-            if isinstance(f.value, ast.Name) and f.value.id == IR_BUILDER:
+            if isinstance(f.value, ast.Name) and (path.name, f.value.id, f.attr) == IR_LOAD:
                 continue
             assert f.attr not in IO_METHODS, f"{path.name}:{node.lineno} calls .{f.attr}()"
 
