@@ -51,6 +51,10 @@ class ChildTrace(TraceWriter):
         ids = (tuple(fr.attacker_ids), tuple(fr.defender_ids))
         if self._ids is None:
             self._ids = ids
+            if ids[0] != tuple(self._proc.attacker_ids):  # the child writes the scene's
+                self._take_over("the trace's attackers are not the scene's")
+                super().write(fr)
+                return
             if not self._proc.write_trace(self.tmp, ids[1]):
                 self._take_over("the metrics process cannot write the trace")
                 super().write(fr)

@@ -363,6 +363,25 @@ def test_frames_of_other_players_are_written_here(tmp_path, caplog):
     assert (tmp_path / "child.trace.csv").read_bytes() == (tmp_path / "here.trace.csv").read_bytes()
 
 
+def test_frames_of_attackers_not_the_scenes_are_written_here(tmp_path, caplog):
+    # the child writes the rows with the scene's attacker ids: frames of others, from the
+    # first, are written here, under their own ids
+    scene = load_scene("finland")
+    frames = [replace(fr, attacker_ids=tuple(f"Z{i}" for i in range(len(fr.attacker_ids))))
+              for fr in Simulation(scene, duration=0.3)]
+    with TraceWriter(tmp_path / "here.trace.csv") as w:
+        for fr in frames:
+            w.write(fr)
+    with caplog.at_level(logging.WARNING, logger="rink_sim.runs.metricproc"), \
+            MetricsProcess(scene, Params()) as mp:
+        with mp.trace_writer(tmp_path / "child.trace.csv") as trace:
+            for fr in frames:
+                trace.write(fr)
+        assert not trace.delegated
+    assert "attackers are not the scene's" in caplog.text
+    assert (tmp_path / "child.trace.csv").read_bytes() == (tmp_path / "here.trace.csv").read_bytes()
+
+
 def test_a_no_metrics_run_has_the_child_write_the_trace(tmp_path, monkeypatch):
     """``--no-metrics``: the child only writes the trace's rows (the same bytes), measures
     nothing, and the run writes no metrics file."""
