@@ -17,33 +17,30 @@ import numpy as np
 from rink_sim.sim.frames import TraceFrame
 from rink_sim.sim.heading import velocity_heading
 
+Kept = tuple[np.ndarray, np.ndarray, bool, np.ndarray, np.ndarray, int]
+"""A frame's arrays for :func:`facing_counts`: defenders (n, 2), body headings (n,) or
+velocities (n, 2), whether they are body headings, the puck (2,) NaN unseen, attackers (m, 2)
+NaN absent, the holder's column or -1."""
+
+_NO_PUCK = np.full(2, np.nan)
+
+
+def frame_arrays(fr: TraceFrame) -> Kept:
+    """``fr``'s arrays as :func:`facing_counts` takes them."""
+    body = fr.def_heading is not None
+    how = (np.asarray(fr.def_heading, float).reshape(-1) if body
+           else np.asarray(fr.def_vel, float).reshape(-1, 2))
+    puck = np.asarray(fr.puck, float).reshape(2) if fr.puck is not None else _NO_PUCK
+    holder = fr.puck_holder
+    hold = fr.attacker_ids.index(holder) if holder is not None \
+        and holder in fr.attacker_ids else -1
+    return (np.asarray(fr.def_pos, float).reshape(-1, 2), how, body, puck,
+            np.asarray(fr.att_pos, float).reshape(-1, 2), hold)
+
 
 def facing_flags(fr: TraceFrame) -> np.ndarray:
     """(n,) 1.0 facing the play, 0.0 not, NaN not counted, for one frame's defenders."""
-    pos = np.asarray(fr.def_pos, float).reshape(-1, 2)
-    heading = (np.asarray(fr.def_heading, float) if fr.def_heading is not None
-               else velocity_heading(fr.def_vel))
-    if fr.puck is not None and np.isfinite(fr.puck).all():
-        targets = np.broadcast_to(np.asarray(fr.puck, float), pos.shape)
-    else:  # the attackers are looked at only without a puck
-        att = np.asarray(fr.att_pos, float).reshape(-1, 2)
-        seen = np.isfinite(att).all(axis=1)
-        holder = fr.puck_holder
-        if holder is not None and holder in fr.attacker_ids \
-                and seen[fr.attacker_ids.index(holder)]:
-            targets = np.broadcast_to(att[fr.attacker_ids.index(holder)], pos.shape)
-        elif seen.any():
-            a = att[seen]
-            d = np.hypot(*(pos[:, None, :] - a[None, :, :]).transpose(2, 0, 1))
-            targets = a[np.argmin(d, axis=1)]
-        else:
-            return np.full(len(pos), np.nan)
-    to = targets - pos
-    ok = np.isfinite(heading) & (np.hypot(to[:, 0], to[:, 1]) > 1e-9)
-    cos = np.cos(heading) * to[:, 0] + np.sin(heading) * to[:, 1]
-    out = np.full(len(pos), np.nan)
-    out[ok] = (cos[ok] >= 0.0).astype(float)
-    return out
+    return flags([frame_arrays(fr)])[0]
 
 
 CHUNK = 512
@@ -55,30 +52,22 @@ class FacingCounter:
     """Accumulates :func:`facing_flags` over a run's frames.
 
     The frames' arrays are kept and counted :data:`CHUNK` at a time in one array pass
-    (:func:`facing_counts`: the same elementwise arithmetic as :func:`facing_flags`, so the same
-    counts, in a twentieth of the time a frame at a time); :attr:`facing` and :attr:`counted`
-    count every frame added so far."""
+    (:func:`facing_counts`, the rule of :func:`flags` that :func:`facing_flags` applies to one
+    frame: a twentieth of the time a frame at a time); :attr:`facing` and :attr:`counted` count
+    every frame added so far."""
 
     _facing: int = 0
     _counted: int = 0
     body: bool = False
-    _kept: list[tuple[np.ndarray, np.ndarray, bool, np.ndarray, np.ndarray, int]] = field(
-        default_factory=list)
+    _kept: list[Kept] = field(default_factory=list)
 
     def add(self, fr: TraceFrame) -> None:
-        pos = np.asarray(fr.def_pos, float).reshape(-1, 2)
-        body = fr.def_heading is not None
-        how = (np.asarray(fr.def_heading, float).reshape(-1) if body
-               else np.asarray(fr.def_vel, float).reshape(-1, 2))
-        puck = (np.asarray(fr.puck, float).reshape(2) if fr.puck is not None else _NO_PUCK)
-        att = np.asarray(fr.att_pos, float).reshape(-1, 2)
-        holder = fr.puck_holder
-        hold = fr.attacker_ids.index(holder) if holder is not None \
-            and holder in fr.attacker_ids else -1
+        kept = frame_arrays(fr)
+        pos, body, att = kept[0], kept[2], kept[4]
         if self._kept and (self._kept[0][0].shape != pos.shape or self._kept[0][2] != body
                            or self._kept[0][4].shape != att.shape):
             self._count()  # frames of other shapes are counted apart
-        self._kept.append((pos, how, body, puck, att, hold))
+        self._kept.append(kept)
         self.body = self.body or body
         if len(self._kept) >= CHUNK:
             self._count()
@@ -112,15 +101,17 @@ class FacingCounter:
                 "heading": "body" if self.body else "velocity"}
 
 
-_NO_PUCK = np.full(2, np.nan)
+def facing_counts(kept: list[Kept]) -> tuple[int, int]:
+    """(defender-frames facing the play, defender-frames counted) of frames of one shape
+    (:func:`frame_arrays` each)."""
+    f = flags(kept)
+    return int(np.count_nonzero(f == 1.0)), int(np.count_nonzero(~np.isnan(f)))
 
 
-def facing_counts(kept: list[tuple[np.ndarray, np.ndarray, bool, np.ndarray, np.ndarray, int]]
-                  ) -> tuple[int, int]:
-    """(defender-frames facing the play, defender-frames counted) of frames of one shape, each
-    ``(defenders (n, 2), body headings (n,) or velocities (n, 2), body, puck (2,) NaN unseen,
-    attackers (m, 2) NaN absent, holder's column or -1)``: :func:`facing_flags` of every frame
-    at once, elementwise the same operations."""
+def flags(kept: list[Kept]) -> np.ndarray:
+    """(F, n) 1.0 facing the play, 0.0 not, NaN not counted, of frames of one shape
+    (:func:`frame_arrays` each), every frame at once: the play point is the puck when it is
+    seen, else the holder when seen, else the nearest attacker seen (the first of equals)."""
     pos = np.stack([k[0] for k in kept])  # (F, n, 2)
     f, n = pos.shape[:2]
     if kept[0][2]:
@@ -131,9 +122,9 @@ def facing_counts(kept: list[tuple[np.ndarray, np.ndarray, bool, np.ndarray, np.
     att = np.stack([k[4] for k in kept])  # (F, m, 2)
     hold = np.array([k[5] for k in kept], dtype=np.intp)
     seen = np.isfinite(att).all(axis=2)
-    rows = np.arange(f)
     puck_ok = np.isfinite(puck).all(axis=1)
-    hold_ok = ~puck_ok & (hold >= 0) & seen[rows, np.maximum(hold, 0)]
+    hold_ok = ~puck_ok & (hold >= 0)
+    hold_ok[hold_ok] = seen[np.flatnonzero(hold_ok), hold[hold_ok]]
     near = ~puck_ok & ~hold_ok & seen.any(axis=1)
     targets = np.empty_like(pos)
     targets[puck_ok] = puck[puck_ok][:, None, :]
@@ -153,4 +144,8 @@ def facing_counts(kept: list[tuple[np.ndarray, np.ndarray, bool, np.ndarray, np.
     with np.errstate(invalid="ignore"):
         ok = np.isfinite(h) & (np.hypot(to[..., 0], to[..., 1]) > 1e-9)
         cos = np.cos(h) * to[..., 0] + np.sin(h) * to[..., 1]
-    return int(np.count_nonzero(ok & (cos >= 0.0))), int(np.count_nonzero(ok))
+    part = np.full(ok.shape, np.nan)
+    part[ok] = (cos[ok] >= 0.0).astype(float)
+    out = np.full((f, n), np.nan)
+    out[any_target] = part
+    return out

@@ -25,6 +25,7 @@ from controllers.command import Command
 from rink_sim.analysis.facing import FacingCounter, facing_flags
 from rink_sim.sim import bodies
 from rink_sim.sim.frames import TraceFrame
+from rink_sim.sim.heading import velocity_heading
 from rink_sim.sim.rink import Rink, RinkPreset
 from rink_sim.sim.simulation import Simulation
 from rink_sim.sim.skater import SkaterModel
@@ -214,10 +215,40 @@ def csv_columns() -> tuple[str, ...]:
 
 
 # ---------------------------------------------------------------- facing
+def one_frame_flags(fr: TraceFrame) -> np.ndarray:
+    """The facing flags of one frame's defenders as the rule reads (docs/metrics.md), one frame
+    at a time (the reference): 1.0 facing the play, 0.0 not, NaN not counted."""
+    pos = np.asarray(fr.def_pos, float).reshape(-1, 2)
+    heading = (np.asarray(fr.def_heading, float) if fr.def_heading is not None
+               else velocity_heading(fr.def_vel))
+    if fr.puck is not None and np.isfinite(fr.puck).all():
+        targets = np.broadcast_to(np.asarray(fr.puck, float), pos.shape)
+    else:  # the attackers are looked at only without a puck
+        att = np.asarray(fr.att_pos, float).reshape(-1, 2)
+        seen = np.isfinite(att).all(axis=1)
+        holder = fr.puck_holder
+        if holder is not None and holder in fr.attacker_ids \
+                and seen[fr.attacker_ids.index(holder)]:
+            targets = np.broadcast_to(att[fr.attacker_ids.index(holder)], pos.shape)
+        elif seen.any():
+            a = att[seen]
+            d = np.hypot(*(pos[:, None, :] - a[None, :, :]).transpose(2, 0, 1))
+            targets = a[np.argmin(d, axis=1)]
+        else:
+            return np.full(len(pos), np.nan)
+    to = targets - pos
+    ok = np.isfinite(heading) & (np.hypot(to[:, 0], to[:, 1]) > 1e-9)
+    cos = np.cos(heading) * to[:, 0] + np.sin(heading) * to[:, 1]
+    out = np.full(len(pos), np.nan)
+    out[ok] = (cos[ok] >= 0.0).astype(float)
+    return out
+
+
 def _facing_by_frame(frames: list[TraceFrame]) -> tuple[int, int]:
     facing = counted = 0
     for fr in frames:
-        f = facing_flags(fr)
+        f = one_frame_flags(fr)
+        assert np.array_equal(facing_flags(fr), f, equal_nan=True), fr.frame
         ok = np.isfinite(f)
         counted += int(np.count_nonzero(ok))
         facing += int(np.count_nonzero(f[ok] == 1.0))
