@@ -208,20 +208,22 @@ def choose_lam(parts: dict[str, Design], width: float, grid: Sequence[float] = L
     """The ridge weight of ``grid`` with the lowest inner leave-one-game-out score (slots
     placed directly, no dynamics, on the held-out game's in-zone window frames); ``parts``: the
     design of each training game. A game without window frames is never held out (it has
-    nothing to score); fewer than two games to hold out, or to fit on: the grid's middle value."""
+    nothing to score); fewer than two games, or none to hold out: the grid's middle value."""
     games = sorted(parts)
     held = [g for g in games if parts[g].win.any()]
     if len(games) < 2 or not held:
         return float(grid[len(grid) // 2]), {}
+    folds = []  # per held-out game: the other games' in-zone rows and its window rows
+    for g in held:
+        tr = [parts[h].part(parts[h].zone) for h in games if h != g]
+        folds.append((tuple(np.concatenate([p[i] for p in tr]) for i in range(5)),
+                      parts[g].part(parts[g].win)))
     scores: dict[str, float] = {}
     for lam in grid:
         tot, cnt = 0.0, 0
-        for g in held:
-            tr = [parts[h].part(parts[h].zone) for h in games if h != g]
-            Phi, S, R, Alt, Dy = (np.concatenate([p[i] for p in tr]) for i in range(5))
+        for (Phi, S, R, Alt, Dy), window in folds:
             W, mu, sd = fit_arrays(Phi, S, R, width, lam, Alt=Alt, Dy=Dy, soft=soft)
-            md = frame_scores(*predict_rows(W, mu, sd, parts[g].part(parts[g].win), width,
-                                            soft))
+            md = frame_scores(*predict_rows(W, mu, sd, window, width, soft))
             ok = np.isfinite(md)
             tot, cnt = tot + float(md[ok].sum()), cnt + int(ok.sum())
         scores[f"{lam:g}"] = round(tot / max(cnt, 1), 4)
