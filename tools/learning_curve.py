@@ -44,15 +44,13 @@ import time
 import zlib
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from types import SimpleNamespace
-from typing import cast
 
 import numpy as np
 
+from rink_sim.calibrate.coach import short_name as _short
 from rink_sim.calibrate.cv import PLACED, placed_cv
-from rink_sim.calibrate.cv import game_of as _game_of
-from rink_sim.calibrate.fit import INPUTS, Design, design, fit_model
-from rink_sim.calibrate.slots import frame_scores, predict_rows
+from rink_sim.calibrate.fit import INPUTS, Design, design, fit_model, window_score
+from rink_sim.calibrate.fit import game_name as game_of  # the CV's rule
 from rink_sim.defences.attack_memory import DEFAULT_INPUTS
 from rink_sim.defences.calibrated import N_FEAT, FormationModel
 from rink_sim.sim.scene import Scene, load_scene
@@ -61,12 +59,6 @@ MIN_FRAMES = 2 * N_FEAT
 """The fewest in-zone frames :func:`~rink_sim.calibrate.fit.fit_model` fits on."""
 SIZES = (1, 2, 3, 5, 7)
 GOALS = (2.0, 2.5)
-
-
-def game_of(name: str) -> str:
-    """The game of a power play's name (the CV's own rule, :func:`rink_sim.calibrate.cv.game_of`,
-    which reads only the scene's name)."""
-    return _game_of(cast(Scene, SimpleNamespace(name=name)))
 
 
 def subsets(frames: Mapping[str, int], held: str, sizes: Sequence[int], draws: int, seed: int,
@@ -158,9 +150,7 @@ def _scores(model: FormationModel, parts: Mapping[str, Design], names: Sequence[
         d = parts[n]
         if not d.win.any():
             continue
-        md = frame_scores(*predict_rows(model.W, model.mu, model.sd, d.part(d.win), width, soft))
-        ok = np.isfinite(md)
-        out[i] = md[ok].sum(), ok.sum()
+        out[i] = window_score(model.W, model.mu, model.sd, d.part(d.win), width, soft)
     return out
 
 
@@ -199,12 +189,6 @@ class Curves:
                  f"frames, ridge {model.info['lam']:g}: {_mean(held):.3f} m held out, "
                  f"{_mean(own):.3f} m in-sample ({time.perf_counter() - t0:.1f} s)")
         return int(model.info["frames"]), float(model.info["lam"]), held, own
-
-
-def _short(g: str) -> str:
-    import re
-
-    return re.sub(r"^bdc-\d{4}-\d\d-\d\d-", "", g)
 
 
 def run(c: Curves, sizes: Sequence[int], draws: int, seed: int, boot: int,

@@ -89,7 +89,7 @@ class Deviations:
             long = [r for r in mine if int(r["frames"]) >= MIN_FRAMES] or mine
             top = max(long, key=lambda r: float(r["mean_m"]), default=None)
             worst = max(mine, key=lambda r: float(r["worst_m"]), default=None)
-            short = re.sub(r"^bdc-\d{4}-\d\d-\d\d-", "", pp)
+            short = short_name(pp)
             tops = f"{_short(top['killer'])} ({float(top['mean_m']):.2f})" if top else "-"
             worsts = (f"{_short(worst['killer'])} {float(worst['worst_m']):.1f} m at "
                       f"{float(worst['worst_t_s']):.1f} s" if worst else "-")
@@ -107,6 +107,12 @@ class Deviations:
             for r in self.rows():
                 w.writerow([f"{r[c]:.3f}" if isinstance(r[c], float) else r[c] for c in cols])
         return p
+
+
+def short_name(name: str) -> str:
+    """An imported scene's or game's name without its ``bdc-YYYY-MM-DD-`` prefix (a table's or
+    a chart's label)."""
+    return re.sub(r"^bdc-\d{4}-\d\d-\d\d-", "", name)
 
 
 def _short(pid: str | int | float) -> str:

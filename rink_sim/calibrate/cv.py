@@ -12,7 +12,6 @@ formation model's own held-out error (its slots placed), without any rollout.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,8 +19,15 @@ from typing import Any
 import numpy as np
 
 from controllers.params import Params
-from rink_sim.calibrate.coach import Deviations
-from rink_sim.calibrate.fit import defence_factory, fit_model, placed, tune_policy, windows_of
+from rink_sim.calibrate.coach import Deviations, short_name
+from rink_sim.calibrate.fit import (
+    defence_factory,
+    fit_model,
+    game_name,
+    placed,
+    tune_policy,
+    windows_of,
+)
 from rink_sim.calibrate.windows import rollout, rollout_positions
 from rink_sim.defences import behind_safety, defence_world
 from rink_sim.defences.calibrated import FormationModel
@@ -35,9 +41,9 @@ FitFn = Callable[[Sequence[Scene], int, Engine | None], FormationModel]
 
 
 def game_of(scene: Scene) -> str:
-    """The game of an imported power play (its name without ``-p<period>-pp<n>``)."""
-    m = re.match(r"^(.*)-p\d+-pp\d+$", scene.name)
-    return m.group(1) if m else scene.name
+    """The game of an imported power play (its name without ``-p<period>-pp<n>``:
+    :func:`~rink_sim.calibrate.fit.game_name`)."""
+    return game_name(scene.name)
 
 
 def fit_fold(train: Sequence[Scene], budget: int, engine: Engine | None,
@@ -195,7 +201,7 @@ def cv_chart(res: CvResult, path: Any) -> list[Any]:
     from rink_sim.analysis.charts import Panel, Series, save_chart
 
     cats = [*res.games, "total"]
-    short = [re.sub(r"^bdc-\d{4}-\d\d-\d\d-", "", g) for g in cats]
+    short = [short_name(g) for g in cats]
     series = [Series(name, short,
                      [res.mean(name, [g]) if g != "total" else res.mean(name) for g in cats])
               for name in res.sums]

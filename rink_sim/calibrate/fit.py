@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -198,9 +198,21 @@ def fit_arrays(Phi: np.ndarray, S: np.ndarray, R: np.ndarray, width: float, lam:
     return W, mu, sd
 
 
-def _game(name: str) -> str:
+def game_name(name: str) -> str:
+    """The game of an imported power play's name: the name without ``-p<period>-pp<n>`` (a
+    name not of that form is its own game)."""
     m = re.match(r"^(.*)-p\d+-pp\d+$", name)
     return m.group(1) if m else name
+
+
+def window_score(W: np.ndarray, mu: np.ndarray, sd: np.ndarray, rows: Any, width: float,
+                 soft: float) -> tuple[float, int]:
+    """(sum, count) of the matched distance of the slots placed directly (no dynamics) on the
+    design rows ``rows`` (a part of a :class:`Design`), over the frames where it is finite: the
+    inner CV's score of one held-out part."""
+    md = frame_scores(*predict_rows(W, mu, sd, rows, width, soft))
+    ok = np.isfinite(md)
+    return float(md[ok].sum()), int(ok.sum())
 
 
 def choose_lam(parts: dict[str, Design], width: float, grid: Sequence[float] = LAM_GRID,
@@ -223,9 +235,8 @@ def choose_lam(parts: dict[str, Design], width: float, grid: Sequence[float] = L
         tot, cnt = 0.0, 0
         for (Phi, S, R, Alt, Dy), window in folds:
             W, mu, sd = fit_arrays(Phi, S, R, width, lam, Alt=Alt, Dy=Dy, soft=soft)
-            md = frame_scores(*predict_rows(W, mu, sd, window, width, soft))
-            ok = np.isfinite(md)
-            tot, cnt = tot + float(md[ok].sum()), cnt + int(ok.sum())
+            s, n = window_score(W, mu, sd, window, width, soft)
+            tot, cnt = tot + s, cnt + n
         scores[f"{lam:g}"] = round(tot / max(cnt, 1), 4)
     best = min(grid, key=lambda v: scores[f"{v:g}"])
     return float(best), scores
@@ -238,8 +249,8 @@ def fit_model(scenes: Sequence[Scene], lam: float | None = None,
     ``lam`` None: chosen by :func:`choose_lam` on ``scenes``; ``inputs``: the model's attacker
     memory and mirror (default: :data:`INPUTS`)."""
     inp = {**DEFAULT_INPUTS, **(INPUTS if inputs is None else inputs)}
-    games = sorted({_game(s.name) for s in scenes})
-    parts = {g: design([s for s in scenes if _game(s.name) == g], inp) for g in games}
+    games = sorted({game_name(s.name) for s in scenes})
+    parts = {g: design([s for s in scenes if game_name(s.name) == g], inp) for g in games}
     lam_scores: dict[str, float] = {}
     if lam is None:
         lam, lam_scores = choose_lam(parts, scenes[0].rink.width, soft=inp["soft"])
