@@ -49,13 +49,20 @@ import numpy as np
 
 from rink_sim.calibrate.coach import short_name as _short
 from rink_sim.calibrate.cv import PLACED, placed_cv
-from rink_sim.calibrate.fit import INPUTS, Design, design, fit_model, window_score
+from rink_sim.calibrate.fit import (
+    INPUTS,
+    MIN_FIT_FRAMES,
+    Design,
+    design,
+    fit_model,
+    window_score,
+)
 from rink_sim.calibrate.fit import game_name as game_of  # the CV's rule
 from rink_sim.defences.attack_memory import DEFAULT_INPUTS
-from rink_sim.defences.calibrated import N_FEAT, FormationModel
+from rink_sim.defences.calibrated import FormationModel
 from rink_sim.sim.scene import Scene, load_scene
 
-MIN_FRAMES = 2 * N_FEAT
+MIN_FRAMES = MIN_FIT_FRAMES
 """The fewest in-zone frames :func:`~rink_sim.calibrate.fit.fit_model` fits on."""
 SIZES = (1, 2, 3, 5, 7)
 GOALS = (2.0, 2.5)

@@ -198,6 +198,10 @@ def fit_arrays(Phi: np.ndarray, S: np.ndarray, R: np.ndarray, width: float, lam:
     return W, mu, sd
 
 
+MIN_FIT_FRAMES = 2 * N_FEAT
+"""The fewest in-zone frames with attackers :func:`fit_model` fits on."""
+
+
 def game_name(name: str) -> str:
     """The game of an imported power play's name: the name without ``-p<period>-pp<n>`` (a
     name not of that form is its own game)."""
@@ -256,9 +260,9 @@ def fit_model(scenes: Sequence[Scene], lam: float | None = None,
         lam, lam_scores = choose_lam(parts, scenes[0].rink.width, soft=inp["soft"])
     tr = [parts[g].part(parts[g].zone) for g in games]
     Phi, S, R, Alt, Dy = (np.concatenate([p[i] for p in tr]) for i in range(5))
-    if len(Phi) < 2 * N_FEAT:
+    if len(Phi) < MIN_FIT_FRAMES:
         raise ValueError(f"calibrate: {len(Phi)} in-zone frames with attackers; need >= "
-                         f"{2 * N_FEAT}")
+                         f"{MIN_FIT_FRAMES}")
     W, mu, sd = fit_arrays(Phi, S, R, scenes[0].rink.width, lam, Alt=Alt, Dy=Dy,
                            soft=inp["soft"])
     info = {"frames": len(Phi), "killer_frames": int(np.all(np.isfinite(R), 2).any(1).sum()),
