@@ -175,7 +175,12 @@ def frame_text(fr: TraceFrame) -> str | None:
 def numbers_text(num: FrameNumbers, attacker_ids: Sequence[str], defender_ids: Sequence[str]
                  ) -> str | None:
     """:func:`frame_text` of the frame whose numbers are ``num``."""
-    rows = numbers_rows(num, attacker_ids, defender_ids)
+    return _joined(numbers_rows(num, attacker_ids, defender_ids))
+
+
+def _joined(rows: list[list[str]]) -> str | None:
+    """``rows`` joined by commas, one line each: what ``csv.writer`` writes when no id needs
+    quoting; None when one does."""
     for row in rows:  # the ids: the player's, and the pass-cut target's ("" when none)
         if not (_plain(row[3]) and (row[15] == "" or _plain(row[15]))):
             return None
@@ -187,9 +192,10 @@ def rows_text(num: FrameNumbers, attacker_ids: Sequence[str], defender_ids: Sequ
     """The trace text of a frame's numbers, exactly as ``csv.writer`` writes its rows:
     :func:`numbers_text`, or the csv module itself where an id needs quoting. Every writer of
     trace rows (this process's or the metrics process's) writes this."""
-    text = numbers_text(num, attacker_ids, defender_ids)
+    rows = numbers_rows(num, attacker_ids, defender_ids)
+    text = _joined(rows)
     if text is not None:
         return text
     buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerows(numbers_rows(num, attacker_ids, defender_ids))
+    csv.writer(buf, lineterminator="\n").writerows(rows)
     return buf.getvalue()
