@@ -12,7 +12,9 @@ separate process with ``PYTHONPATH`` pointing at one tree or the other, the two 
   the full view (1280 px) and the zone view, and drawn without encoding;
 * **end to end**: ``python -m rink_sim run --scene finland`` (24 s of play: simulation, trace,
   MP4, metrics; the whole process), in the full view (finland's default) and with
-  ``--view zone``; the issue's goal is >= 4x real time.
+  ``--view zone``; the issue's goal is >= 4x real time. Each tree first runs it once, untimed,
+  as a user's first run would (Python writes the bytecode, numba compiles its cached kernels:
+  the baseline's extracted tree has none yet), as ``bench_run.py`` does.
 
 Each row gives wall-clock frames/s (or the real-time factor), the CPU time of the Python process
 and of ffmpeg, and what that CPU cost allows on 2 idle cores: the machine is shared, so wall-clock
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import hashlib
 import json
 import os
@@ -38,13 +41,15 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from whole import ROOT, Timing, best_in_turns, extract, run_cli, tree_env  # noqa: E402
+
 BASELINE_REV = "31ce106"
 """main before the render speed work."""
 FPS = 30.0
@@ -159,46 +164,16 @@ def worker(seconds: float, width: int) -> None:
 
 
 # --------------------------------------------------------------------------- driver
-@dataclass(frozen=True)
-class Timing:
-    wall: float
-    cpu: float
-
-
-def extract(rev: str, into: Path) -> Path:
-    """The files of ``rev`` (``git archive``) under ``into``."""
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True,
-                             capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
-    return into
-
-
-def _env(tree: Path) -> dict[str, str]:
-    """The environment of a run of ``tree``: bytecode cached, as after a user's first run (the
-    first timed run of each tree writes it; ``--repeat`` keeps the best)."""
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    env.pop("PYTHONDONTWRITEBYTECODE", None)
-    return env
-
-
 def measure_tree(tree: Path, seconds: float, width: int) -> dict[str, Any]:
     out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--worker",
                           "--seconds", str(seconds), "--width", str(width)],
-                         env=_env(tree), cwd=tree, check=True, capture_output=True, text=True)
+                         env=tree_env(tree), cwd=tree, check=True, capture_output=True, text=True)
     return dict(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
 def run_finland(tree: Path, out: Path, view: str) -> Timing:
     """One whole ``python -m rink_sim run --scene finland`` process (MP4, trace, metrics)."""
-    cmd = [sys.executable, "-m", "rink_sim", "run", "--scene", "finland", "-q", "--out",
-           str(out), "--view", view]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    start = time.perf_counter()
-    subprocess.run(cmd, env=_env(tree), cwd=tree, check=True, stdout=subprocess.DEVNULL)
-    wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return Timing(wall, cpu)
+    return run_cli(tree, ["run", "--scene", "finland", "-q", "--out", str(out), "--view", view])
 
 
 def idle_fps(row: dict[str, Any], cores: int = 2) -> float:
@@ -271,15 +246,14 @@ def main() -> int:
                   f"{'identical' if diff == 0 else f'DIFFER in {diff}'} ({len(ha)} compared)")
         print(f"\n{'run --scene finland (24 s of play)':34s} {'':6s} {'wall s':>8s} {'x real':>7s} "
               f"{'cpu s':>8s}  (best of {args.repeat}; the whole process, ffmpeg included)")
+        for label, tree in trees.items():  # untimed: the bytecode and numba's cache written
+            (tmp / label).mkdir(exist_ok=True)
+            run_finland(tree, tmp / label / "warm.mp4", "full")
         for view in ("full", "zone"):
-            best: dict[str, Timing] = {}
-            for _ in range(args.repeat):
-                for label, tree in trees.items():
-                    (tmp / label).mkdir(exist_ok=True)
-                    t = run_finland(tree, tmp / label / f"finland_{view}.mp4", view)
-                    old = best.get(label)
-                    best[label] = t if old is None else Timing(min(old.wall, t.wall),
-                                                              min(old.cpu, t.cpu))
+            best = best_in_turns(
+                {label: functools.partial(run_finland, tree,
+                                          tmp / label / f"finland_{view}.mp4", view)
+                 for label, tree in trees.items()}, args.repeat)
             for label in trees:
                 t = best[label]
                 print(f"{f'{view} view, with video':34s} {label:6s} {t.wall:8.2f} "

@@ -4,9 +4,9 @@ The baseline is the code as it was before this round of speed work (``--baseline
 :data:`BASELINE_REV`, main at 31ce106; ``--baseline 71dc447`` is the code before any of issue
 12), extracted with ``git archive`` into a temporary folder; both trees run the very same
 commands as separate processes, interleaved, on the same machine in the same run, with
-``PYTHONPATH`` pointing at one tree or the other. Each figure is the best of ``--repeat`` runs;
-wall seconds and CPU seconds (user + system of the process and its children, ffmpeg included)
-are both shown, because the machine is shared and CPU time moves less with other people's jobs.
+``PYTHONPATH`` pointing at one tree or the other. Wall seconds and CPU seconds (user + system
+of the process and its children, ffmpeg included) are both shown, because the machine is shared
+and CPU time moves less with other people's jobs.
 Every time is the whole process: interpreter start-up and imports included. Each tree first
 runs the long scene once, untimed, as a user's first run would: Python writes the bytecode of
 every module (``PYTHONDONTWRITEBYTECODE`` is unset for the runs) and numba compiles its cached
@@ -38,63 +38,31 @@ from __future__ import annotations
 
 import argparse
 import filecmp
+import functools
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
-import time
-from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from whole import ROOT, Timing, best_in_turns, extract, run_cli  # noqa: E402
+
 BASELINE_REV = "31ce106"
 """main before the second round of speed work (issue 12); 71dc447 is before the first."""
 LONG_PP = Path("/work/shared/data/bdc2022/2022-02-12 Switzerland at ROC/"
                "2022-02-12 Switzerland at ROC P3 PP3.csv")
 
 
-@dataclass(frozen=True)
-class Timing:
-    wall: float
-    cpu: float
-
-
-def run(tree: Path, args: list[str], stdout: Path | None = None) -> Timing:
-    """One ``python -m rink_sim ARGS`` process with ``tree`` first on the path (its standard
-    output into ``stdout`` when given)."""
-    env = dict(os.environ, PYTHONPATH=str(tree))
-    env.pop("PYTHONDONTWRITEBYTECODE", None)  # bytecode cached, as after a user's first run
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    start = time.perf_counter()
-    with open(stdout or os.devnull, "w") as out:
-        subprocess.run([sys.executable, "-m", "rink_sim", *args], env=env, check=True,
-                       stdout=out, cwd=tree)
-    wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return Timing(wall, cpu)
-
-
 def best_pair(trees: tuple[Path, Path], args: tuple[list[str], list[str]], repeat: int,
               stdouts: tuple[Path | None, Path | None] = (None, None)) -> tuple[Timing, Timing]:
     """The best of ``repeat`` runs of each tree, the two trees taking turns (before, after,
     before, ...), so that a slow spell of a shared machine slows both alike."""
-    runs: tuple[list[Timing], list[Timing]] = ([], [])
-    for _ in range(repeat):
-        for i in (0, 1):
-            runs[i].append(run(trees[i], args[i], stdouts[i]))
-    b, a = (Timing(min(r.wall for r in rs), min(r.cpu for r in rs)) for rs in runs)
-    return b, a
-
-
-def extract(rev: str, into: Path) -> Path:
-    """The files of ``rev`` (``git archive``) under ``into``."""
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True,
-                             capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
-    return into
+    best = best_in_turns({label: functools.partial(run_cli, trees[i], args[i], stdouts[i])
+                          for i, label in enumerate(("before", "after"))}, repeat)
+    return best["before"], best["after"]
 
 
 def same_outputs(a: Path, b: Path) -> bool:
@@ -150,7 +118,8 @@ def main() -> int:
               f"long scene {scene.name} ({play:.1f} s of play); best of {args.repeat}")
         head = ["run", "--no-video", "-q"]
         for tree in (base, ROOT):  # untimed: bytecode and numba's caches, as after a first run
-            run(tree, [*head, "--scene", str(scene), "--trace", str(tmp / "warm.trace.csv")])
+            run_cli(tree, [*head, "--scene", str(scene), "--trace",
+                           str(tmp / "warm.trace.csv")])
         cases = [
             ("finland headless", fin_play, [*head, "--scene", "finland"]),
             ("long headless", play, [*head, "--scene", str(scene)]),
