@@ -98,7 +98,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.simplefilter("default" if args.debug else "ignore")
         warnings.simplefilter("error", RuntimeWarning)
         try:
-            if getattr(args, "func", None) is not run.cmd_run:  # it resumes at its first frame
+            # collection resumes now unless the command resumes it itself (run: at its first
+            # frame, rink_sim.runs.runner.run_scene)
+            if not getattr(args, "gc_resumes_itself", False):
                 gcstart.resume()
             return int(args.func(args))
         except RinkSimError as e:

@@ -95,7 +95,7 @@ def add_parsers(sub: Any) -> None:
         help="skip the evaluation metrics written beside the trace",
     )
     add_view_flags(sp)
-    sp.set_defaults(func=cmd_run)
+    sp.set_defaults(func=cmd_run, gc_resumes_itself=True)  # run_scene resumes it (gcstart)
     _add_compare_parser(sub)
 
 

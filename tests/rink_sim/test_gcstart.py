@@ -56,8 +56,8 @@ def test_pause_keeps_a_disabled_collector_disabled(fresh):
 ])
 def test_the_cli_collects_again_once_started(tmp_path, argv, frame):
     # the collector is off while the command starts and on when its work begins: by run's
-    # first frame, by any other command's body (the parser binds the command functions when
-    # main() builds it, after the probe's patches)
+    # first frame (still off while run builds its defence), by any other command's body (the
+    # parser binds the command functions when main() builds it, after the probe's patches)
     probe = f"""
 import gc, sys
 import rink_sim.__main__ as m
@@ -69,6 +69,12 @@ def it(self):
     seen.append(("frame", gc.isenabled()))
     return orig_iter(self)
 simulation.Simulation.__iter__ = it
+from rink_sim.runs import runner
+orig_defence = runner.make_defence
+def defence(*a, **k):
+    seen.append(("defence", gc.isenabled()))
+    return orig_defence(*a, **k)
+runner.make_defence = defence
 orig_scenes = run.cmd_scenes
 def scenes(args):
     seen.append(("command", gc.isenabled()))
@@ -87,3 +93,5 @@ except SystemExit as e:
     line = [ln for ln in out.stderr.splitlines() if ln.startswith("SEEN")][-1]
     want = "frame" if frame else "command"
     assert f"('{want}', True)" in line, line
+    if frame:  # not resumed before run_scene's set-up is done
+        assert "('defence', False)" in line, line
