@@ -303,3 +303,14 @@ def test_facing_counter_counts_what_the_array_code_counted(monkeypatch, chunk):
         assert (c.facing, c.counted) == (facing, counted) and counted > 0
     c = FacingCounter()
     assert (c.facing, c.counted, c.as_dict()["share"]) == (0, 0, None)
+
+
+def test_frames_with_no_attacker_and_no_puck_are_not_counted():
+    # no play point at all: nothing counted, with or without a puck holder named
+    base = replace(_frame(puck=False), attacker_ids=(), att_pos=np.zeros((0, 2)),
+                   att_vel=np.zeros((0, 2)), puck_holder=None, passcut_target=(None,) * 3)
+    c = FacingCounter()
+    for k in range(3):
+        c.add(replace(base, frame=k))
+    assert (c.facing, c.counted) == (0, 0)
+    assert np.isnan(facing_flags(base)).all() and np.isnan(one_frame_flags(base)).all()
