@@ -190,8 +190,59 @@ def same(a: Path, b: Path) -> str:
         if da == db:
             return f"bytes differ, decoded frames identical ({len(da)} compared)"
         return f"DIFFER in {sum(x != y for x, y in zip(da, db, strict=False))} decoded frames" \
-            + (f", {len(da)} against {len(db)} frames" if len(da) != len(db) else "")
+            + (f", {len(da)} against {len(db)} frames" if len(da) != len(db) else "") \
+            + f" ({picture_change(a, b)})"
     return "DIFFER"
+
+
+def picture_change(a: Path, b: Path) -> str:
+    """How far the decoded pictures of two MP4s of one size are apart: the mean and largest
+    difference of their yuv420p samples and the PSNR, over the frames both have."""
+    import imageio_ffmpeg
+
+    def frames(mp4: Path) -> subprocess.Popen[bytes]:
+        return subprocess.Popen([imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(mp4),
+                                 "-f", "rawvideo", "-pix_fmt", "yuv420p", "-"],
+                                stdout=subprocess.PIPE)
+
+    w, h = _size(a)
+    n = w * h * 3 // 2
+    pa, pb = frames(a), frames(b)
+    assert pa.stdout is not None and pb.stdout is not None
+    total = sq = 0.0
+    largest, count = 0, 0
+    while True:
+        fa, fb = pa.stdout.read(n), pb.stdout.read(n)
+        if len(fa) < n or len(fb) < n:
+            break
+        d = np.frombuffer(fa, np.uint8).astype(np.int16) - np.frombuffer(fb, np.uint8)
+        total += float(np.abs(d).sum())
+        sq += float((d.astype(np.int32) ** 2).sum())
+        largest = max(largest, int(np.abs(d).max()))
+        count += 1
+    for proc in (pa, pb):
+        proc.kill()
+        proc.wait()
+    if not count:
+        return "no frame decoded"
+    mse = sq / (count * n)
+    psnr = "inf" if mse == 0 else f"{10 * np.log10(255.0 ** 2 / mse):.1f}"
+    return (f"decoded samples differ by {total / (count * n):.3f} levels on average, at most "
+            f"{largest}; PSNR {psnr} dB over {count} frames")
+
+
+def _size(mp4: Path) -> tuple[int, int]:
+    """The frame size of ``mp4`` (what ffmpeg says of its video stream)."""
+    import re
+
+    import imageio_ffmpeg
+
+    said = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(mp4)],
+                          capture_output=True, text=True, check=False).stderr
+    found = re.search(r"Video: .*?, (\d+)x(\d+)", said)
+    if found is None:
+        raise RuntimeError(f"{mp4}: no video stream size in ffmpeg's description")
+    return int(found.group(1)), int(found.group(2))
 
 
 def decoded(mp4: Path) -> list[str]:

@@ -28,12 +28,13 @@ def draw(ring: int, ctrl: int, ack: int, video: int) -> int:
     """Draw every frame of the feed into ffmpeg's stdin ``video``; the exit status."""
     from PIL import Image
 
-    from rink_sim.render import heat
+    from rink_sim.render import heat, yuv
     from rink_sim.render.feed import read_feed
     from rink_sim.render.pipe import FramePipe
     from rink_sim.render.renderer import Renderer
 
-    heat._kernel()  # numba and the heatmap's kernel load while the parent builds the defence
+    heat._kernel()  # numba and the kernels load while the parent builds the defence
+    yuv.kernel()
     frames = read_feed(ring, ctrl, ack)
     setup: dict[str, Any] = next(frames)
     renderer = Renderer(**setup["renderer"])

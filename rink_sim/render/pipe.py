@@ -1,36 +1,29 @@
 """Writing frames into ffmpeg's stdin from the drawing thread, without a thread.
 
-A frame goes to ffmpeg as Pillow keeps an RGB pixel in memory: four bytes, R, G, B and one
-unused (ffmpeg's ``rgb0``, :data:`RAWMODE`), so taking a frame's bytes is a copy of its rows
-rather than packing every pixel into three (~0.1 ms instead of ~0.45 ms for 1280x720), and
-ffmpeg converts ``rgb0`` to yuv420p with fewer instructions than ``rgb24``; the pictures, and so
-the MP4, are the same.
+A frame goes to ffmpeg as yuv420p (:mod:`rink_sim.render.yuv`): converted here from where Pillow
+keeps the drawn image, by a compiled pass (~0.7 ms for 1280x720 against swscale's ~2.3 ms inside
+ffmpeg), into one of a few reused buffers, 1.5 bytes a pixel instead of RGB's 4. x264 takes the
+planes as they come, so ffmpeg only encodes.
 
-On Linux a frame is taken once into bytes (Pillow's ``raw`` encoder, as for a file) and handed
-to the pipe with ``vmsplice(2)``: the pipe takes references to those pages instead of a copy,
-and ffmpeg's read copies them out, so the kernel's copy of every frame into pipe pages (~0.4 ms
-of system time for a 1280x720 frame, of the ~1 ms that writing it cost) is gone. The bytes of a
-frame are kept until ffmpeg has read past them (the bytes handed over less the pipe's fill
-level, ``FIONREAD``): pages the pipe still refers to are never freed, let alone reused, and
-:meth:`FramePipe.flush` waits for the pipe to be empty. Where ``vmsplice`` is missing or
-refused, each frame goes into the pipe straight from Pillow's memory (its ``raw`` encoder writes
-the rows to the file descriptor with the GIL released). Either way ffmpeg reads the very
-same bytes, and the writes happen on the thread that draws, so no second Python thread competes
-for the GIL -- a feeder thread did, and every hand-over of the GIL stalled the simulation's next
+On Linux a frame's buffer is handed to the pipe with ``vmsplice(2)``: the pipe takes references
+to those pages instead of a copy, and ffmpeg's read copies them out, so the kernel's copy of
+every frame into pipe pages is gone. A buffer is reused only once ffmpeg has read past it (the
+bytes handed over less the pipe's fill level, ``FIONREAD``): pages the pipe still refers to are
+never written, and :meth:`FramePipe.flush` waits for the pipe to be empty. Where ``vmsplice`` is
+missing or refused, the buffer is written (``os.write``). Either way ffmpeg reads the very same
+bytes, and the writes happen on the thread that draws, so no second Python thread competes for
+the GIL -- a feeder thread did, and every hand-over of the GIL stalled the simulation's next
 pymunk call by a scheduler time slice on a busy machine.
 
-The writes never block: a spliced frame goes in as far as the pipe has room
-(``SPLICE_F_NONBLOCK``); a written frame in bands of rows, each only once the pipe has room for
-all of it (the pipe's fill level against its size). What does not fit yet waits in a backlog of
-at most :data:`BACKLOG` frames that the next frames' calls keep draining, so drawing and
-encoding overlap as they did with a feeder thread's queue. Only a full backlog (ffmpeg behind by
-that many frames) or the final flush waits, in short sleeps that a signal interrupts (and that
-end with :class:`BrokenPipeError` once nothing reads the pipe). Pillow's direct write does not
-resume a write cut short by a signal, so each band is written with SIGINT/SIGTERM/SIGHUP held
-back (:func:`rink_sim.interrupts.masked`); as the write cannot block, a Ctrl-C is delivered
-within one band however slow ffmpeg is. Where the pipe's size or fill level cannot be read (not
-Linux), each frame is packed into bytes and written by Python's file object, which retries after
-signals itself.
+The writes never block: a frame goes in as far as the pipe has room (``SPLICE_F_NONBLOCK``, or a
+write of at most the room the fill level leaves). What does not fit yet waits in a backlog of at
+most :data:`BACKLOG` frames that the next frames' calls keep draining, so drawing and encoding
+overlap as they did with a feeder thread's queue. Only a full backlog (ffmpeg behind by that
+many frames) or the final flush waits, in short sleeps that a signal interrupts (and that end
+with :class:`BrokenPipeError` once nothing reads the pipe). Python's ``os.write`` resumes itself
+after a signal whose handler returns, so a Ctrl-C is delivered within one write however slow
+ffmpeg is. Where the pipe's size or fill level cannot be read (not Linux), each frame is written
+by Python's file object, which waits as long as ffmpeg does.
 """
 
 from __future__ import annotations
@@ -47,9 +40,10 @@ from collections import deque
 from collections.abc import Callable
 from typing import IO
 
+import numpy as np
 from PIL import Image
 
-from rink_sim.interrupts import masked
+from rink_sim.render import yuv
 
 try:
     import fcntl
@@ -58,14 +52,9 @@ except ImportError:  # not on POSIX
     fcntl = None  # type: ignore[assignment]
     termios = None  # type: ignore[assignment]
 
-RAWMODE = "RGBX"
-"""Pillow's raw mode of the bytes of a frame: its own layout of an RGB pixel (ffmpeg's ``rgb0``,
-:data:`rink_sim.render.video.PIX_FMT`)."""
-BYTES_PER_PIXEL = 4
-
 PIPE_BYTES = 1 << 20
 """The pipe to ffmpeg is grown to this where allowed (Linux's limit for a process without
-privileges): a 1280x720 frame then goes through in four writes instead of 57."""
+privileges): a 1280x720 frame (1.4 MB) then goes through in two calls instead of 22."""
 
 BACKLOG = 4
 """Frames that may wait for room in the pipe before drawing waits for ffmpeg."""
@@ -76,27 +65,32 @@ WAIT_S = 0.0005
 SPLICE_F_NONBLOCK = 2
 """``vmsplice`` flag (linux/splice.h): do not wait for room in the pipe."""
 
-Splicer = Callable[[int, bytes, int], int]
+Splicer = Callable[[int, np.ndarray, int], int]
 """``(fd, payload, offset)`` -> bytes of ``payload[offset:]`` the pipe took (0: no room)."""
 
 
 class FramePipe:
-    """The write end of the pipe to ffmpeg (``stream``, a binary file object).
+    """The write end of the pipe to ffmpeg (``stream``, a binary file object), taking RGB images
+    and writing them as yuv420p (:data:`rink_sim.render.yuv.PIX_FMT`).
 
     ``splice``: hand frames over with ``vmsplice`` where the platform allows (None: where it
-    does; False: never, each frame written). Images handed to :meth:`write_image` must not
-    change until :meth:`flush` returns (the renderer draws every frame on a new image).
+    does; False: never, each frame written). ``jit``: convert with the compiled pass where numba
+    is there (False: numpy's, the same bytes).
     """
 
-    def __init__(self, stream: IO[bytes], splice: bool | None = None) -> None:
+    def __init__(self, stream: IO[bytes], splice: bool | None = None, jit: bool = True) -> None:
         self.stream = stream
         self.fd = stream.fileno()
         self.capacity = _grow(self.fd)
         self._splicer = _vmsplice() if splice is not False and self.capacity is not None \
             else None
-        # (frame, its packed bytes when spliced, the next row or byte to write)
-        self._backlog: deque[tuple[Image.Image, bytes | None, int]] = deque()
-        self._spliced: deque[tuple[int, bytes]] = deque()  # (bytes handed over with it, frame)
+        self._jit = jit  # the compiled pass is loaded at the first frame (a drawing
+        # process loads it while it sets up; the process that starts ffmpeg may never draw)
+        # (a frame's buffer, the next byte of it to go in)
+        self._backlog: deque[tuple[np.ndarray, int]] = deque()
+        # (bytes handed over when its last byte went in, a spliced frame's buffer)
+        self._spliced: deque[tuple[int, np.ndarray]] = deque()
+        self._free: list[np.ndarray] = []  # buffers no frame in flight uses
         self._handed = 0  # bytes spliced so far
 
     @property
@@ -105,12 +99,15 @@ class FramePipe:
         return self._splicer is not None
 
     def write_image(self, image: Image.Image) -> None:
-        """Queue ``image`` (mode RGB) as :data:`RAWMODE` rows (ffmpeg's ``rawvideo rgb0``) and write
-        what fits; wait for ffmpeg only when :data:`BACKLOG` frames are already waiting."""
+        """Convert ``image`` (mode RGB, even size) to yuv420p and write what fits; wait for
+        ffmpeg only when :data:`BACKLOG` frames are already waiting."""
+        payload = yuv.i420(image, self._buffer(yuv.frame_bytes(image.size)),
+                           yuv.kernel() if self._jit else None)
         if self.capacity is None:  # no fill level to wait on: Python's own write
-            self.stream.write(image.tobytes("raw", RAWMODE))
+            self.stream.write(payload.data)
+            self._free.append(payload)
             return
-        self._backlog.append((image, _pack(image) if self._splicer is not None else None, 0))
+        self._backlog.append((payload, 0))
         self._drain(wait=len(self._backlog) > BACKLOG)
 
     def flush(self) -> None:
@@ -123,29 +120,35 @@ class FramePipe:
             if self._spliced:
                 self._wait()
 
+    def _buffer(self, n: int) -> np.ndarray:
+        """A buffer of ``n`` bytes no frame in flight uses (a released one, else a new one)."""
+        while self._free:
+            buf = self._free.pop()
+            if buf.size == n:
+                return buf
+        return np.empty(n, dtype=np.uint8)
+
     def _drain(self, wait: bool) -> None:
         """Write the oldest frames while the pipe has room; with ``wait``, until the oldest
         frame is through."""
         while self._backlog:
-            image, payload, at = self._backlog[0]
-            if payload is not None and self._splicer is not None:
-                done = self._splice(payload, at)
-                end = len(payload)
-            else:  # written (also a frame packed before vmsplice was refused)
-                payload = None
-                done, end = self._write_band(image, at), image.size[1]
+            payload, at = self._backlog[0]
+            spliced = self._splicer is not None
+            done = self._splice(payload, at) if spliced else self._write(payload, at)
             if done is None:  # no room
                 if not wait:
                     return
                 self._wait()
                 continue
-            if done < end:
-                self._backlog[0] = (image, payload, done)
+            if done < payload.size:
+                self._backlog[0] = (payload, done)
             else:
                 self._backlog.popleft()
+                if not spliced:  # written: the pipe holds a copy (a spliced one waits in
+                    self._free.append(payload)  # _spliced until ffmpeg has read it)
                 wait = wait and len(self._backlog) > BACKLOG
 
-    def _splice(self, payload: bytes, at: int) -> int | None:
+    def _splice(self, payload: np.ndarray, at: int) -> int | None:
         """Hand ``payload[at:]`` to the pipe as far as it has room: the new offset, or None for
         no room. ``vmsplice`` refused (no such call, not a pipe, not allowed) before any byte
         went in switches the stream to writing, this frame included."""
@@ -156,14 +159,23 @@ class FramePipe:
             if self._handed or e.errno not in REFUSED:
                 raise
             self._splicer = None
-            return 0
+            return at
         self._release()
         if n <= 0:
             return None
         self._handed += n
-        if at + n == len(payload):
+        if at + n == payload.size:
             self._spliced.append((self._handed, payload))
         return at + n
+
+    def _write(self, payload: np.ndarray, at: int) -> int | None:
+        """Write ``payload[at:]`` as far as the pipe has room: the new offset, or None while it
+        has none."""
+        assert self.capacity is not None
+        room = self.capacity - _queued(self.fd)
+        if room <= 0:
+            return None
+        return at + os.write(self.fd, payload.data[at:at + room])
 
     def _wait(self) -> None:
         """Sleep a moment for ffmpeg to read (interruptible: a signal is handled here); raise
@@ -174,25 +186,12 @@ class FramePipe:
             raise BrokenPipeError(errno.EPIPE, "nothing reads the pipe any more")
 
     def _release(self) -> None:
-        """Let go of the spliced frames ffmpeg has read to their end."""
+        """Let go of the spliced frames ffmpeg has read to their end: their buffers are free."""
         if not self._spliced:
             return
         read = self._handed - _queued(self.fd)  # this process is the pipe's only writer
         while self._spliced and self._spliced[0][0] <= read:
-            self._spliced.popleft()
-
-    def _write_band(self, image: Image.Image, y0: int) -> int | None:
-        """Write the next band of rows of ``image`` from row ``y0``: the row after it, or None
-        while the pipe has no room for the band."""
-        assert self.capacity is not None
-        w, h = image.size
-        row = BYTES_PER_PIXEL * w
-        band = max(1, min(h - y0, self.capacity // row))  # rows: always fit an empty pipe
-        if self.capacity - _queued(self.fd) < band * row:
-            return None
-        with masked():
-            _write_rows(image, self.fd, y0, y0 + band)
-        return y0 + band
+            self._free.append(self._spliced.popleft()[1])
 
 
 REFUSED = frozenset(getattr(errno, name) for name in
@@ -216,11 +215,9 @@ def _vmsplice() -> Splicer | None:
     fn.argtypes = [ctypes.c_int, ctypes.POINTER(_IoVec), ctypes.c_size_t, ctypes.c_uint]
     fn.restype = ctypes.c_ssize_t
 
-    def splice(fd: int, payload: bytes, at: int) -> int:
-        # the bytes object's own buffer (c_char_p shares it); it lives while it is referred to
-        base = ctypes.cast(ctypes.c_char_p(payload), ctypes.c_void_p).value
-        assert base is not None
-        iov = _IoVec(base + at, len(payload) - at)
+    def splice(fd: int, payload: np.ndarray, at: int) -> int:
+        # the buffer's own memory; it lives while it is referred to
+        iov = _IoVec(payload.ctypes.data + at, payload.size - at)
         while True:
             n = int(fn(fd, ctypes.byref(iov), 1, SPLICE_F_NONBLOCK))
             if n >= 0:
@@ -231,41 +228,6 @@ def _vmsplice() -> Splicer | None:
             if err != errno.EINTR:
                 raise OSError(err, os.strerror(err))
     return splice
-
-
-def _pack(image: Image.Image) -> bytes:
-    """``image`` (mode RGB) as :data:`RAWMODE` rows, in one piece (``tobytes`` without its
-    join)."""
-    image.load()
-    w, h = image.size
-    encoder = Image._getencoder(image.mode, "raw", (RAWMODE, 0, 1))
-    try:
-        encoder.setimage(image.im, (0, 0, w, h))
-        chunks = []
-        while True:
-            _, code, data = encoder.encode(max(1, BYTES_PER_PIXEL * w * h))
-            chunks.append(data)
-            if code:
-                break
-    finally:
-        encoder.cleanup()
-    if code < 0:
-        raise OSError(f"packing a frame failed (Pillow encoder status {code})")
-    return chunks[0] if len(chunks) == 1 else b"".join(chunks)
-
-
-def _write_rows(image: Image.Image, fd: int, y0: int, y1: int) -> None:
-    """Rows ``y0 <= y < y1`` of ``image`` as :data:`RAWMODE` to ``fd`` (Pillow's raw encoder, as
-    ``ImageFile._save`` drives it for a real file)."""
-    image.load()
-    encoder = Image._getencoder(image.mode, "raw", (RAWMODE, 0, 1))
-    try:
-        encoder.setimage(image.im, (0, y0, image.size[0], y1))
-        code = encoder.encode_to_file(fd, PIPE_BYTES)  # an OSError if write() fails
-    finally:
-        encoder.cleanup()
-    if code < 0:
-        raise OSError(f"packing frame rows {y0}-{y1} failed (Pillow encoder status {code})")
 
 
 def _grow(fd: int) -> int | None:

@@ -1,6 +1,6 @@
 """Encoding only: the MP4 writer, atomic PNG snapshots and the vertical stack used by ``compare``.
 
-:class:`Mp4Writer` pipes RGB frames to ffmpeg (imageio's ffmpeg plugin, H.264 / yuv420p, so any
+:class:`Mp4Writer` pipes frames to ffmpeg as yuv420p (imageio's ffmpeg binary; H.264, so any
 browser or QuickTime plays the file). ffmpeg runs in its own process, so encoding overlaps with the
 drawing of the next frame; the frames are written on the drawing thread
 (:mod:`rink_sim.render.pipe` says why there is no feeder thread any more). The video goes to a
@@ -43,10 +43,7 @@ from rink_sim.atomic import (
 from rink_sim.errors import ConfigError, OutputError
 from rink_sim.render import style as st
 from rink_sim.render.pipe import FramePipe
-
-PIX_FMT = "rgb0"
-"""ffmpeg's name of the frames' pixels on its stdin: R, G, B and an unused byte, Pillow's own
-layout (:data:`rink_sim.render.pipe.RAWMODE`); x264 gets the same yuv420p as from ``rgb24``."""
+from rink_sim.render.yuv import PIX_FMT
 
 MACRO_BLOCK = 16
 """Frame width and height must be multiples of this (H.264 macroblocks, yuv420p chroma)."""
@@ -56,8 +53,8 @@ class Mp4Writer:
     """Context manager writing an H.264 MP4 of ``size = (width, height)`` frames at ``fps``.
 
     ``append`` writes each frame into ffmpeg's stdin on the calling thread
-    (:class:`~rink_sim.render.pipe.FramePipe`: a Pillow image packed once and spliced into the
-    pipe, or written straight from its memory); ffmpeg
+    (:class:`~rink_sim.render.pipe.FramePipe`: a Pillow image converted to yuv420p from its
+    memory and spliced into the pipe, or written); ffmpeg
     reads and encodes in its own process, so encoding overlaps with the drawing of the next
     frame.
 
@@ -100,8 +97,9 @@ class Mp4Writer:
         self._log: Any = None
 
     def ffmpeg_command(self, out: Path) -> list[str]:
-        """The ffmpeg command line: raw RGB frames on stdin (:data:`PIX_FMT`), H.264 /
-        yuv420p MP4 at ``out``."""
+        """The ffmpeg command line: raw yuv420p frames on stdin
+        (:data:`~rink_sim.render.yuv.PIX_FMT`, converted by :class:`FramePipe`), H.264 MP4 at
+        ``out``."""
         import imageio_ffmpeg
 
         w, h = self.size
@@ -154,9 +152,8 @@ class Mp4Writer:
 
     def append(self, image: np.ndarray | Image.Image) -> None:
         """Encode one frame: a (height, width, 3) uint8 array or an RGB image of :attr:`size`
-        (``Renderer.render_image``: written straight from the image's memory; an array is
-        copied into an image first, as ffmpeg reads Pillow's layout of a pixel,
-        :data:`~rink_sim.render.pipe.RAWMODE`)."""
+        (``Renderer.render_image``: converted to yuv420p straight from the image's memory; an
+        array is copied into an image first)."""
         if self._pipe is None:
             raise OutputError(f"{self._where}: append() outside the 'with' block")
         w, h = self.size

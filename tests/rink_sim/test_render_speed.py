@@ -21,11 +21,11 @@ from PIL import Image, ImageChops, ImageDraw, ImageFilter
 from controllers.density import DensityGrid
 from controllers.params import Params
 from rink_sim.errors import ConfigError
-from rink_sim.render import geometry, heat, heat_jit
+from rink_sim.render import geometry, heat, heat_jit, yuv
 from rink_sim.render import style as st
 from rink_sim.render.geometry import PixelTransform, density_layout
 from rink_sim.render.overlay import _px, draw_clock, format_clock
-from rink_sim.render.pipe import BACKLOG, RAWMODE, FramePipe, _pack
+from rink_sim.render.pipe import BACKLOG, FramePipe
 from rink_sim.render.renderer import Renderer, RenderOptions
 from rink_sim.render.rink import build_static_layers, erode
 from rink_sim.render.video import Mp4Writer
@@ -127,7 +127,7 @@ def _received(chunks: list[Image.Image], capacity: int | None, splice: bool | No
     if pipe.capacity is not None:
         pipe.capacity = capacity if capacity is not None else None
     if refuse and pipe.splicing:
-        def refused(fd: int, payload: bytes, at: int) -> int:
+        def refused(fd: int, payload: np.ndarray, at: int) -> int:
             raise OSError(errno.EPERM, "not allowed")
         pipe._splicer = refused
     for im in chunks:
@@ -147,7 +147,9 @@ def _frames(n: int, size: tuple[int, int] = (160, 90)) -> list[Image.Image]:
 
 
 def _sha1(frames: list[Image.Image]) -> str:
-    return hashlib.sha1(b"".join(im.tobytes("raw", RAWMODE) for im in frames)).hexdigest()
+    """SHA-1 of the frames' yuv420p bytes by the numpy definition."""
+    return hashlib.sha1(b"".join(yuv.i420_reference(np.asarray(im)).tobytes()
+                                 for im in frames)).hexdigest()
 
 
 @pytest.mark.parametrize("splice", [None, False])
@@ -171,8 +173,8 @@ def test_a_refused_vmsplice_writes_the_frames_instead():
 
 def test_a_frame_packs_to_its_bytes():
     for im in _frames(2, (161, 7)):
-        packed = _pack(im)
-        assert packed == im.tobytes("raw", RAWMODE)
+        packed = yuv.pack_rgbx(im)
+        assert packed == im.tobytes("raw", yuv.RAWMODE)
         pixels = np.frombuffer(packed, dtype=np.uint8).reshape(7, 161, 4)
         assert np.array_equal(pixels[..., :3], np.asarray(im))  # ffmpeg's rgb0: R, G, B, unused
 
@@ -199,7 +201,7 @@ def test_a_pipe_nobody_reads_any_more_fails_the_flush_instead_of_waiting(splice)
         if pipe.capacity is None:
             os.close(read_fd)
             pytest.skip("the pipe's fill level cannot be read here")
-        for im in _frames(2, (640, 360)):  # 1.4 MB: no room for all of it in a 1 MB pipe
+        for im in _frames(2, (1280, 720)):  # 2.8 MB of yuv420p: no room for it in a 1 MB pipe
             pipe.write_image(im)
         os.close(read_fd)
         start = time.perf_counter()
@@ -230,7 +232,7 @@ def test_a_signal_gets_through_while_the_encoder_stalls():
         signal.setitimer(signal.ITIMER_REAL, 0.3)
         start = time.perf_counter()
         with pytest.raises(Alarm):
-            for _ in range(10):  # ~27 MB into a pipe of at most a few MB
+            for _ in range(10):  # ~14 MB into a pipe of at most a few MB
                 pipe.write_image(frame)
         assert time.perf_counter() - start < 5
     finally:
