@@ -19,6 +19,7 @@ and the writer's block then removes the temporary MP4.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -31,7 +32,9 @@ from typing import Any
 from rink_sim.errors import OutputError
 from rink_sim.render.drawworker import FFMPEG_STOPPED
 from rink_sim.render.feed import CHILD_ERROR, FeedClosed, FrameFeed, child_ended, stop_child
+from rink_sim.render.heat import heat_cells
 from rink_sim.render.video import Mp4Writer
+from rink_sim.sim.frames import TraceFrame
 
 ROOT = Path(__file__).resolve().parents[2]
 """The folder holding ``rink_sim`` and ``controllers``: first on the child's import path."""
@@ -67,6 +70,8 @@ class DrawProcess:
         self.setup = {"renderer": renderer, "size": tuple(size), "fps": float(fps),
                       "snapshot": None if snapshot is None
                       else (snapshot[0], str(Path(snapshot[1]).absolute()))}
+        options = renderer.get("options")
+        self._heatmap = bool(getattr(options, "heatmap", True))
         self._where = f"video {str(writer.path)!r}"
         self._feed: FrameFeed | None = None
         self._proc: subprocess.Popen[bytes] | None = None
@@ -103,8 +108,14 @@ class DrawProcess:
         return max(0, self._feed.sent - 1) if self._feed is not None else 0
 
     def send(self, obj: Any) -> None:
-        """Hand one frame (any picklable object for the set-up) to the child."""
+        """Hand one frame (any picklable object for the set-up) to the child. A frame's φ goes
+        as its :func:`~rink_sim.render.heat.heat_cells`, worked out here: the drawing (the run's
+        critical path) is spared that step, and a frame of finland is ~90 kB instead of ~360 kB
+        to copy."""
         assert self._feed is not None
+        if isinstance(obj, TraceFrame) and obj.phi is not None:
+            cells = heat_cells(obj.phi) if self._heatmap else None
+            obj = (dataclasses.replace(obj, phi=None), cells)
         try:
             self._feed.send_object(obj)
         except FeedClosed:

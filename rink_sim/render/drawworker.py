@@ -44,8 +44,10 @@ def draw(ring: int, ctrl: int, ack: int, video: int) -> int:
     history = renderer.trail_history(float(setup["fps"]))
     with open(video, "wb", closefd=True) as stream:
         pipe = FramePipe(stream)
-        for fr in frames:
-            image = renderer.render_image(fr, history)
+        for message in frames:
+            # a frame, or a frame and its heatmap's cells (DrawProcess.send)
+            fr, cells = message if isinstance(message, tuple) else (message, None)
+            image = renderer.render_image(fr, history, cells)
             try:
                 pipe.write_image(image)
             except OSError as e:

@@ -20,6 +20,7 @@ and for a grid whose cells are smaller than a pixel.
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 from types import ModuleType
 from typing import TYPE_CHECKING
 
@@ -29,6 +30,7 @@ from PIL import Image, ImageChops
 from rink_sim.errors import ConfigError
 from rink_sim.render import style as st
 from rink_sim.render.geometry import PixelTransform
+from rink_sim.render.yuv import rgbx_view
 
 if TYPE_CHECKING:
     from controllers.geometry import GridLayout
@@ -60,6 +62,47 @@ def _load_kernel() -> ModuleType | None:
         heat_jit.load()
         return heat_jit
     return None
+
+
+@dataclass(frozen=True, eq=False)
+class HeatCells:
+    """What a frame's heatmap draws, φ reduced to what shows: small enough to send to the
+    drawing process in place of φ (:func:`heat_cells`).
+
+    Attributes:
+        levels: (rows, cols) uint8, φ's level (``255 φ / max φ``) in each cell of the rows
+            ``r0..`` (top to bottom: of ``φ[::-1]``) and columns ``c0..``: every cell above
+            zero and one zero cell around them (the bilinear fade); 0 x 0 when no cell is.
+        r0, c0: where ``levels`` starts in ``φ[::-1]``.
+        shape: φ's shape (the renderer checks it against its grid).
+    """
+
+    levels: np.ndarray
+    r0: int
+    c0: int
+    shape: tuple[int, ...]
+
+
+def heat_cells(phi: np.ndarray) -> HeatCells:
+    """φ (a frame's density grid) reduced to its :class:`HeatCells`, with no levels (0 x 0)
+    when nothing shows (no cell above zero). NaN and infinite cells count as no density."""
+    phi = np.asarray(phi)
+    shape = tuple(int(n) for n in phi.shape)
+    peak = float(phi.max()) if phi.size else 0.0
+    if not np.isfinite(peak):  # tolerate NaN / inf cells: they show as no density
+        phi = np.where(np.isfinite(phi), phi, 0.0)
+        peak = float(phi.max())
+    if not peak > 0:
+        return HeatCells(np.zeros((0, 0), np.uint8), 0, 0, shape)
+    levels = np.clip(phi[::-1], 0.0, peak)
+    levels *= 255.0 / peak  # in place: the same floats as a new product
+    idx = levels.astype(np.uint8)
+    # only the cells that show, plus one zero cell around them for the bilinear fade
+    rows, cols = np.flatnonzero(idx.any(axis=1)), np.flatnonzero(idx.any(axis=0))
+    r0, r1 = max(0, rows[0] - 1), min(idx.shape[0], rows[-1] + 2)
+    c0, c1 = max(0, cols[0] - 1), min(idx.shape[1], cols[-1] + 2)
+    return HeatCells(np.ascontiguousarray(idx[r0:r1, c0:c1]), int(r0), int(c0),
+                     shape)
 
 
 class HeatLayer:
@@ -106,45 +149,57 @@ class HeatLayer:
         colours.putpalette(self._lut)
         background.paste(colours.convert("RGB"), (0, 0), alpha)
 
-    def paste(self, img: Image.Image, phi: np.ndarray, background: Image.Image) -> None:
-        """Blend φ over ``img``, a fresh copy of ``background`` (a static layer of the frame)."""
-        if phi.shape != self.layout.shape:
+    def _check(self, shape: tuple[int, ...]) -> None:
+        if shape != tuple(self.layout.shape):
             raise ConfigError(
-                f"render: TraceFrame.phi has shape {phi.shape}; the renderer expects the density "
+                f"render: TraceFrame.phi has shape {shape}; the renderer expects the density "
                 f"grid's {self.layout.shape} (pass grid=params.grid or phi_layout to Renderer)"
             )
-        peak = float(phi.max())
-        if not np.isfinite(peak):  # tolerate NaN / inf cells: they show as no density
-            phi = np.where(np.isfinite(phi), phi, 0.0)
-            peak = float(phi.max())
-        if not peak > 0:
+
+    def paste(self, img: Image.Image, phi: np.ndarray, background: Image.Image) -> None:
+        """Blend φ over ``img``, a fresh copy of ``background`` (a static layer of the frame)."""
+        self._check(tuple(phi.shape))  # before φ's values are looked at
+        self.paste_cells(img, heat_cells(phi), background)
+
+    def paste_cells(self, img: Image.Image, cells: HeatCells, background: Image.Image) -> None:
+        """Blend a frame's :func:`heat_cells` over ``img``, a fresh copy of ``background``."""
+        self._check(cells.shape)
+        if not cells.levels.size:
             return
-        levels = np.clip(phi[::-1], 0.0, peak)
-        levels *= 255.0 / peak  # in place: the same floats as a new product
-        idx = levels.astype(np.uint8)
-        # only the cells that show, plus one zero cell around them for the bilinear fade
-        rows, cols = np.flatnonzero(idx.any(axis=1)), np.flatnonzero(idx.any(axis=0))
-        r0, r1 = max(0, rows[0] - 1), min(idx.shape[0], rows[-1] + 2)
-        c0, c1 = max(0, cols[0] - 1), min(idx.shape[1], cols[-1] + 2, self.last_col)
+        r0, c0 = cells.r0, cells.c0
+        r1 = r0 + cells.levels.shape[0]
+        c1 = min(c0 + cells.levels.shape[1], self.last_col)  # columns past the frame: never
         box = (int(self.col_px[c0]), int(self.row_px[r0]), int(self.col_px[c1]),
                int(self.row_px[r1]))
         if box[2] <= box[0] or box[3] <= box[1]:
             return
-        cells = np.ascontiguousarray(idx[r0:r1, c0:c1])
+        levels = cells.levels if c1 == c0 + cells.levels.shape[1] \
+            else np.ascontiguousarray(cells.levels[:, :c1 - c0])
         size = (box[2] - box[0], box[3] - box[1])
         _, codes, table = self._table(background)
         ox, oy = self.box[:2]
         where = codes[box[1] - oy:box[3] - oy, box[0] - ox:box[2] - ox]
-        rgbx = self._rgbx[:size[0] * size[1]].reshape(size[::-1])  # packed R, G, B, X bytes
-        if self._jit is not None and size[0] >= cells.shape[1] and size[1] >= cells.shape[0]:
-            self._jit.heat_rgbx(cells, size[0], size[1], where, table, rgbx)
+        if self._jit is not None and size[0] >= levels.shape[1] and size[1] >= levels.shape[0]:
+            inside = 0 <= box[0] and 0 <= box[1] and box[2] <= img.width and \
+                box[3] <= img.height
+            got = rgbx_view(img) if inside else None
+            if got is not None:  # straight into the frame's pixels
+                view, keep = got
+                frame = view.reshape(img.height, img.width)
+                self._jit.heat_rgbx(levels, size[0], size[1], where, table,
+                                    frame[box[1]:box[3], box[0]:box[2]])
+                del frame, view, keep  # Pillow's memory is let go of only now
+                return
+            rgbx = self._rgbx[:size[0] * size[1]].reshape(size[::-1])  # packed R, G, B, X
+            self._jit.heat_rgbx(levels, size[0], size[1], where, table, rgbx)
         else:
-            level = np.asarray(Image.fromarray(cells, "L").resize(size,
-                                                                  Image.Resampling.BILINEAR))
+            level = np.asarray(Image.fromarray(levels, "L").resize(size,
+                                                                   Image.Resampling.BILINEAR))
             if self._index.dtype != codes.dtype:
                 self._index = np.empty(self._index.size, dtype=codes.dtype)
             index = self._index[:level.size].reshape(level.shape)
             np.add(where, level, out=index)
+            rgbx = self._rgbx[:size[0] * size[1]].reshape(size[::-1])  # packed R, G, B, X
             # every index is in range (256 x pair + level): "wrap" never wraps, and numpy's
             # take runs it faster than "clip"
             table.take(index, mode="wrap", out=rgbx)

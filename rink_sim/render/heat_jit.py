@@ -133,8 +133,9 @@ def load(code_type: type = np.uint16) -> None:
     cache on a kernel's first call), while the drawing process sets up rather than on its first
     frame."""
     codes: np.ndarray = np.zeros((1, 2), code_type)[:, :1]  # a window, as a frame passes
-    heat_rgbx(np.zeros((1, 1), np.uint8), 1, 1, codes, np.zeros(256, np.uint32),
-              np.empty((1, 1), np.uint32))
+    for out in (np.empty((1, 1), np.uint32), np.empty((1, 2), np.uint32)[:, :1]):
+        # into a buffer, and into a window of the frame's own pixels (HeatLayer.paste_cells)
+        heat_rgbx(np.zeros((1, 1), np.uint8), 1, 1, codes, np.zeros(256, np.uint32), out)
 
 
 def cached() -> bool:

@@ -40,7 +40,7 @@ from rink_sim.render.geometry import (
     voronoi_cells,
     voronoi_edges,
 )
-from rink_sim.render.heat import HeatLayer
+from rink_sim.render.heat import HeatCells, HeatLayer
 from rink_sim.render.options import RenderOptions
 from rink_sim.render.overlay import draw_bars, draw_clock
 from rink_sim.render.rink import StaticLayers, build_static_layers
@@ -143,14 +143,19 @@ class Renderer:
         """
         return np.asarray(self.render_image(frame, history))
 
-    def render_image(self, frame: TraceFrame, history: Sequence[TraceFrame] = ()) -> Image.Image:
+    def render_image(self, frame: TraceFrame, history: Sequence[TraceFrame] = (),
+                     heat: HeatCells | None = None) -> Image.Image:
         """:meth:`render` as a new RGB image of :attr:`size`, which
-        :meth:`~rink_sim.render.video.Mp4Writer.append` takes without the copy into an array."""
+        :meth:`~rink_sim.render.video.Mp4Writer.append` takes without the copy into an array.
+        ``heat``: the heatmap's cells of the frame's φ (:func:`~rink_sim.render.heat.heat_cells`)
+        when the frame comes without φ (the drawing process)."""
         opts = self.options
         background = self._background(frame.real_def_pos is not None and opts.ghosts,
                                       frame.goalie is not None and opts.goalie)
         img = background.copy()
-        if opts.heatmap and frame.phi is not None:
+        if opts.heatmap and heat is not None:
+            self._heat.paste_cells(img, heat, background)
+        elif opts.heatmap and frame.phi is not None:
             self._heat.paste(img, np.asarray(frame.phi), background)
         ss = self._ss
         canvas = img.resize((img.width * ss, img.height * ss), Image.Resampling.NEAREST) \
