@@ -15,13 +15,38 @@ handle (it kills this process); SIGTERM ends it at once.
 
 from __future__ import annotations
 
+import contextlib
 import sys
+from collections.abc import Iterator
 from typing import Any
 
 FFMPEG_STOPPED = "ffmpeg stopped reading"
 """How this process's error line begins its detail when ffmpeg stopped taking frames: ffmpeg's
 failure is then the first cause, any other error line is (and makes ffmpeg fail on the frame it
 left unfinished)."""
+
+
+class _NoScipy:
+    """An import finder that says scipy is not there (:func:`_no_scipy`)."""
+
+    def find_spec(self, name: str, path: Any = None, target: Any = None) -> None:
+        if name == "scipy" or name.startswith("scipy."):
+            raise ModuleNotFoundError(f"no scipy while the drawing's kernels load: {name}",
+                                      name=name)
+
+
+@contextlib.contextmanager
+def _no_scipy() -> Iterator[None]:
+    """numba's first kernel imports ``scipy.linalg`` to see whether its ``np.dot`` may call a
+    BLAS: ~0.15 s of the drawing process's start-up, on the run's critical path, for kernels
+    that call none. While the kernels load, scipy cannot be imported, so numba finds no BLAS
+    at once; afterwards scipy imports as usual (the ghosts' matching uses scipy.optimize)."""
+    finder = _NoScipy()
+    sys.meta_path.insert(0, finder)
+    try:
+        yield
+    finally:
+        sys.meta_path.remove(finder)
 
 
 def draw(ring: int, ctrl: int, ack: int, video: int) -> int:
@@ -33,8 +58,9 @@ def draw(ring: int, ctrl: int, ack: int, video: int) -> int:
     from rink_sim.render.pipe import FramePipe
     from rink_sim.render.renderer import Renderer
 
-    heat._kernel()  # numba and the kernels load while the parent builds the defence
-    yuv.kernel()
+    with _no_scipy():  # numba and the kernels load while the parent builds the defence
+        heat._kernel()
+        yuv.kernel()
     frames = read_feed(ring, ctrl, ack)
     setup: dict[str, Any] = next(frames)
     renderer = Renderer(**setup["renderer"])
