@@ -193,6 +193,17 @@ def cmd_scenes(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    if args.no_video or args.one_process:  # headless runs never import drawing code
+        return _run(args, None)
+    from rink_sim.render.drawspawn import start_early
+
+    # the drawing process loads (numba, its kernels: ~0.8 s of CPU) while this one reads the
+    # scene and builds the defence; it is killed if the run never takes it
+    with start_early(True) as child:
+        return _run(args, child)
+
+
+def _run(args: argparse.Namespace, child: Any) -> int:
     from rink_sim.runs.runner import RunOutputs, run_scene
     from rink_sim.sim.scene import load_scene
     from rink_sim.sim.trace import meta_path_for
@@ -260,7 +271,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                progress=not args.quiet, defence=defence_spec(args, defence),
                render_options=opts,
                meanwhile=metrics if video is not None and not args.no_metrics else None,
-               draw_process=False if args.one_process else None)
+               draw_process=False if args.one_process else None,
+               drawing_child=child if video is not None else None)
     with contextlib.ExitStack() as stack:
         proc = None
         if video is None and not args.one_process:

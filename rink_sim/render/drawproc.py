@@ -20,38 +20,22 @@ and the writer's block then removes the temporary MP4.
 from __future__ import annotations
 
 import dataclasses
-import os
 import signal
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
 from rink_sim.errors import OutputError
+from rink_sim.render.drawspawn import DrawChild, spawn, supported
 from rink_sim.render.drawworker import FFMPEG_STOPPED
 from rink_sim.render.feed import CHILD_ERROR, FeedClosed, FrameFeed, child_ended, stop_child
 from rink_sim.render.heat import heat_cells
 from rink_sim.render.video import Mp4Writer
 from rink_sim.sim.frames import TraceFrame
 
-ROOT = Path(__file__).resolve().parents[2]
-"""The folder holding ``rink_sim`` and ``controllers``: first on the child's import path."""
-
-
-def supported() -> bool:
-    """Can this platform run the drawing process (POSIX file descriptors passed at spawn)?"""
-    return os.name == "posix" and hasattr(os, "set_blocking")
-
-
-def _child_env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        env.setdefault(var, "1")  # the drawing uses no BLAS: no idle thread pool
-    return env
-
+__all__ = ["DrawProcess", "supported"]
 
 class DrawProcess:
     """Context manager: a child process drawing frames into ``writer``'s ffmpeg.
@@ -60,12 +44,15 @@ class DrawProcess:
     (picklable: the rink, the options, the density geometry...), ``size`` the frame size
     ``writer`` was opened with, ``fps`` the scene's frame rate (the trails' length), and
     ``snapshot`` an optional ``(frame index, temporary PNG path)`` the child writes that frame
-    to. Enter it inside ``writer``'s block; :meth:`send` every frame, then :meth:`end` and
+    to; ``child`` a drawing process started early
+    (:class:`~rink_sim.render.drawspawn.DrawChild`, ``writer`` reading its pipe), else one is
+    started here. Enter it inside ``writer``'s block; :meth:`send` every frame, then :meth:`end` and
     :meth:`finish` (leaving the block without :meth:`finish` kills the child).
     """
 
     def __init__(self, writer: Mp4Writer, renderer: dict[str, Any], size: tuple[int, int],
-                 fps: float, snapshot: tuple[int, Path] | None = None) -> None:
+                 fps: float, snapshot: tuple[int, Path] | None = None,
+                 child: DrawChild | None = None) -> None:
         self.writer = writer
         self.setup = {"renderer": renderer, "size": tuple(size), "fps": float(fps),
                       "snapshot": None if snapshot is None
@@ -77,22 +64,18 @@ class DrawProcess:
         self._proc: subprocess.Popen[bytes] | None = None
         self._log: Any = None
         self._ended = False
+        self._child = child
         self.finished = False
 
     def __enter__(self) -> DrawProcess:
         try:
-            self._feed = feed = FrameFeed()
-            self._log = tempfile.TemporaryFile()
-            fds = (*feed.child_fds, self.writer.input_fd())
-            self._proc = subprocess.Popen(
-                # -P: the current folder is not put first on the path; ROOT is (_child_env), so
-                # the child runs this very rink_sim whatever folder the run started in
-                [sys.executable, "-P", "-m", "rink_sim.render.drawworker",
-                 *(str(fd) for fd in fds)],
-                pass_fds=fds, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                stderr=self._log, close_fds=True, process_group=0, env=_child_env())
-            feed.spawned()
-            self.writer.release_input()  # the child's end is ffmpeg's only writer now
+            if self._child is not None:  # started early, loading or waiting for its set-up
+                self._feed, self._proc, self._log = self._child.adopt()
+            else:
+                self._feed = FrameFeed()
+                self._log = tempfile.TemporaryFile()
+                self._proc = spawn(self._feed, self.writer.input_fd(), self._log)
+                self.writer.release_input()  # the child's end is ffmpeg's only writer now
             self.send(self.setup)
         except OSError as e:
             self._stop()

@@ -67,6 +67,9 @@ class Mp4Writer:
         preset: x264 speed preset. ``ultrafast`` (the default) costs the encoder least CPU, at
             about 7 MB per 24 s of 720p; ``veryfast`` gives the same picture at a third of the
             size for ~1.7x the encoder's CPU.
+        stdin: the read end of a pipe a drawing process started earlier writes the frames into
+            (:class:`~rink_sim.render.drawspawn.DrawChild`): ffmpeg reads it, and this writer
+            owns it (closes it) and takes no frames itself.
 
     Raises:
         OutputError: the folder is missing or unwritable (on construction), or ffmpeg fails.
@@ -74,7 +77,16 @@ class Mp4Writer:
     """
 
     def __init__(self, path: str | os.PathLike[str], fps: float, size: tuple[int, int],
-                 crf: int = 20, preset: str = "ultrafast") -> None:
+                 crf: int = 20, preset: str = "ultrafast", stdin: int | None = None) -> None:
+        self._stdin = stdin
+        try:
+            self._configure(path, fps, size, crf, preset)
+        except BaseException:
+            self._close_stdin()  # a pipe handed over is this writer's, even when it refuses
+            raise
+
+    def _configure(self, path: str | os.PathLike[str], fps: float, size: tuple[int, int],
+               crf: int, preset: str) -> None:
         self.path = check_output_path(path, "video")
         where = f"video {str(self.path)!r}"
         if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
@@ -114,11 +126,14 @@ class Mp4Writer:
         self._tmp = make_temp(self.path, suffix=".tmp.mp4")
         try:
             self._log = tempfile.TemporaryFile()  # closed by _close_log
+            source: int = subprocess.PIPE if self._stdin is None else self._stdin
             self._proc = subprocess.Popen(
-                self.ffmpeg_command(self._tmp), stdin=subprocess.PIPE,
+                self.ffmpeg_command(self._tmp), stdin=source,
                 stdout=subprocess.DEVNULL, stderr=self._log, close_fds=True, process_group=0)
-            assert self._proc.stdin is not None
-            self._pipe = FramePipe(self._proc.stdin)
+            if self._stdin is None:
+                assert self._proc.stdin is not None
+                self._pipe = FramePipe(self._proc.stdin)
+            self._close_stdin()  # ffmpeg's copy is the one that reads
         except OSError as e:
             self._discard()
             raise OutputError(f"{self._where}: cannot start ffmpeg: {e.strerror or e}") from e
@@ -126,6 +141,13 @@ class Mp4Writer:
             self._discard()
             raise
         return self
+
+    def _close_stdin(self) -> None:
+        """Close the pipe end given as ``stdin`` (once ffmpeg has its copy, or on failure)."""
+        if self._stdin is not None:
+            with contextlib.suppress(OSError):
+                os.close(self._stdin)
+            self._stdin = None
 
     def _ffmpeg_said(self) -> str:
         if self._log is None:
@@ -242,6 +264,7 @@ class Mp4Writer:
         finally:
             self._proc = None
             self._pipe = None
+            self._close_stdin()
             self._close_log()
             if self._tmp is not None:
                 forget_temp(self._tmp)

@@ -145,6 +145,7 @@ def run_scene(
     draw_process: bool | None = None,
     observe: Callable[[TraceFrame], None] | None = None,
     trace_writer: Callable[[Path], TraceWriter] | None = None,
+    drawing_child: Any = None,
 ) -> RunResult:
     """Simulate ``scene`` and write the requested outputs.
 
@@ -166,11 +167,18 @@ def run_scene(
     ``trace_writer``: makes the trace's writer from its path (default
     :class:`~rink_sim.sim.trace.TraceWriter`; e.g.
     :meth:`rink_sim.runs.metricproc.MetricsProcess.trace_writer`, whose child writes the rows).
+
+    ``drawing_child``: a drawing process the caller started early
+    (:func:`rink_sim.render.drawspawn.start_early`, loading while the caller read the scene),
+    which draws this run's video in a second process; the caller closes it (killing it if this
+    run never took it).
     """
     want_frames = outputs.video is not None or outputs.snapshot is not None
     prm = params if params is not None else Params()
-    if outputs.video is not None and draw_process is None:
-        from rink_sim.render.drawproc import supported
+    if outputs.video is not None and drawing_child is not None:
+        draw_process = True
+    elif outputs.video is not None and draw_process is None:
+        from rink_sim.render.drawspawn import supported
 
         draw_process = supported()
     snapshot: dict[str, np.ndarray] = {}
@@ -180,7 +188,7 @@ def run_scene(
         with contextlib.ExitStack() as video:
             # first, so the drawing process starts (imports, static layers) while the defence
             # is built
-            drawing = (_start_drawing(video, scene, prm, outputs, render_options)
+            drawing = (_start_drawing(video, scene, prm, outputs, render_options, drawing_child)
                        if outputs.video is not None and draw_process else None)
             world_params = defence_world(defence, world_params)
             built = make_defence(defence, scene, prm, world_params)
@@ -281,9 +289,10 @@ def make_renderer(scene: Scene, params: Params, options: Any = None) -> Any:
 
 
 def _start_drawing(stack: contextlib.ExitStack, scene: Scene, params: Params,
-                   outputs: RunOutputs, render_options: Any) -> Any:
-    """Open the MP4 (ffmpeg) and the drawing process feeding it, inside ``stack``; the snapshot
-    frame, if any, goes to a temporary PNG renamed once the MP4 is published."""
+                   outputs: RunOutputs, render_options: Any, child: Any = None) -> Any:
+    """Open the MP4 (ffmpeg) and the drawing process feeding it (``child``, one started early,
+    else a new one), inside ``stack``; the snapshot frame, if any, goes to a temporary PNG
+    renamed once the MP4 is published."""
     from rink_sim.atomic import forget_temp, make_temp, publish
     from rink_sim.render.drawproc import DrawProcess
     from rink_sim.render.geometry import view_layout
@@ -308,8 +317,10 @@ def _start_drawing(stack: contextlib.ExitStack, scene: Scene, params: Params,
                 tmp.unlink()
 
         stack.push(snapshot_exit)  # runs after the MP4 is published (or discarded)
-    writer = stack.enter_context(Mp4Writer(outputs.video, scene.fps * opts.speed, size))
-    return stack.enter_context(DrawProcess(writer, args, size, scene.fps, snap))
+    stdin = child.take_video_input() if child is not None else None
+    writer = stack.enter_context(Mp4Writer(outputs.video, scene.fps * opts.speed, size,
+                                           stdin=stdin))
+    return stack.enter_context(DrawProcess(writer, args, size, scene.fps, snap, child))
 
 
 def render_frames(scene: Scene, params: Params, frames: Sequence[TraceFrame],

@@ -16,7 +16,7 @@ import pytest
 
 from controllers.params import Params
 from rink_sim.errors import OutputError
-from rink_sim.render import drawproc
+from rink_sim.render import drawproc, drawspawn
 from rink_sim.render.drawproc import DrawProcess
 from rink_sim.render.feed import FeedClosed, FrameFeed, read_feed
 from rink_sim.render.geometry import view_layout
@@ -97,6 +97,70 @@ def test_same_bytes_as_drawing_in_one_process(tmp_path, finland, view):
         assert (tmp_path / "True" / name).read_bytes() == \
             (tmp_path / "False" / name).read_bytes(), name
     assert (tmp_path / "True" / "v.mp4").stat().st_size > 10_000
+
+
+def test_a_child_started_early_draws_the_same_bytes(tmp_path, finland):
+    """``run``'s early drawing process (started before the scene is read) makes the very files
+    drawing in one process makes, and leaves nothing behind."""
+    for early in (False, True):
+        d = tmp_path / str(early)
+        d.mkdir()
+        with drawspawn.start_early(early) as child:
+            assert (child is not None) == early
+            run_scene(finland, RunOutputs(trace=d / "t.csv", video=d / "v.mp4"),
+                      duration=SECONDS, progress=False, draw_process=early,
+                      drawing_child=child)
+            if child is not None:
+                assert child.proc is None  # adopted: the run's DrawProcess owned it
+    assert sorted(p.name for p in (tmp_path / "True").iterdir()) == \
+        ["t.csv", "t.meta.json", "v.mp4"]
+    for name in ("t.csv", "v.mp4"):
+        assert (tmp_path / "True" / name).read_bytes() == \
+            (tmp_path / "False" / name).read_bytes(), name
+
+
+def test_an_early_child_nobody_takes_is_killed():
+    with drawspawn.start_early(True) as child:
+        assert child is not None and child.proc is not None
+        proc = child.proc
+        assert proc.poll() is None  # loading, or waiting for its set-up
+    assert proc.returncode is not None  # reaped
+    assert child.proc is None and child.feed is None
+
+
+def test_an_early_child_that_died_is_one_clear_error_and_leaves_nothing(tmp_path, finland):
+    with drawspawn.start_early(True) as child:
+        assert child is not None and child.proc is not None
+        child.proc.kill()
+        child.proc.wait()
+        with pytest.raises(OutputError, match=r"the drawing process died \(SIGKILL\)"):
+            run_scene(finland, RunOutputs(trace=tmp_path / "t.csv", video=tmp_path / "v.mp4"),
+                      duration=SECONDS, progress=False, drawing_child=child)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_run_that_fails_before_drawing_kills_its_early_child(tmp_path, capsys):
+    """A bad scene is found after the drawing process has started: exit status 2, the error,
+    and no drawing process left running."""
+    from rink_sim.cli.main import main
+
+    started: list = []
+    real = drawspawn.DrawChild.__init__
+
+    def spy(self):
+        real(self)
+        started.append(self.proc)
+
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    import unittest.mock
+
+    with unittest.mock.patch.object(drawspawn.DrawChild, "__init__", spy):
+        code = main(["run", "--scene", str(bad), "--out", str(tmp_path / "v.mp4"), "-q"])
+    assert code == 2
+    assert "bad.json" in capsys.readouterr().err
+    assert len(started) == 1 and started[0].returncode is not None
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]
 
 
 def _writer(tmp_path: Path, scene) -> tuple[Mp4Writer, dict, tuple[int, int]]:
@@ -240,7 +304,7 @@ def test_a_headless_run_imports_no_drawing_code(tmp_path):
             "print(sorted(m for m in sys.modules if m.startswith(('rink_sim.render', 'PIL'))\n"
             "             and m not in ('rink_sim.render', 'rink_sim.render.feed')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, env=dict(os.environ, PYTHONPATH=str(drawproc.ROOT)),
+                         check=True, env=dict(os.environ, PYTHONPATH=str(drawspawn.ROOT)),
                          cwd=tmp_path).stdout
     assert out.strip().splitlines()[-1] == "[]"
 
