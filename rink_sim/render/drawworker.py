@@ -16,7 +16,9 @@ handle (it kills this process); SIGTERM ends it at once.
 from __future__ import annotations
 
 import contextlib
+import queue
 import sys
+import threading
 from collections.abc import Iterator
 from typing import Any
 
@@ -69,25 +71,78 @@ def draw(ring: int, ctrl: int, ack: int, video: int) -> int:
     snap_frame, snap_path = setup.get("snapshot") or (None, None)
     history = renderer.trail_history(float(setup["fps"]))
     with open(video, "wb", closefd=True) as stream:
-        pipe = FramePipe(stream)
-        for message in frames:
-            # a frame, or a frame and its heatmap's cells (DrawProcess.send)
-            fr, cells = message if isinstance(message, tuple) else (message, None)
-            image = renderer.render_image(fr, history, cells)
-            try:
-                pipe.write_image(image)
-            except OSError as e:
-                raise OSError(f"{FFMPEG_STOPPED} at frame {fr.frame} ({e.strerror or e})"
-                              ) from e
-            if snap_path is not None and fr.frame == snap_frame:
-                import numpy as np
+        writer = FrameWriter(FramePipe(stream))
+        writer.start()
+        try:
+            for message in frames:
+                # a frame, or a frame and its heatmap's cells (DrawProcess.send)
+                fr, cells = message if isinstance(message, tuple) else (message, None)
+                image = renderer.render_image(fr, history, cells)
+                writer.put(fr.frame, image)
+                if snap_path is not None and fr.frame == snap_frame:
+                    import numpy as np
 
-                # as rink_sim.render.video.write_png writes it (the parent renames it)
-                Image.fromarray(np.asarray(image), "RGB").save(snap_path, format="PNG",
-                                                               optimize=True)
-            history.append(fr)
-        pipe.flush()
+                    # as rink_sim.render.video.write_png writes it (the parent renames it)
+                    Image.fromarray(np.asarray(image), "RGB").save(snap_path, format="PNG",
+                                                                   optimize=True)
+                history.append(fr)
+        finally:
+            writer.finish()
     return 0
+
+
+class FrameWriter(threading.Thread):
+    """Converts the drawn frames to yuv420p and writes them into ffmpeg's stdin on a thread of
+    its own (:class:`~rink_sim.render.pipe.FramePipe`), so that the drawing of the next frame
+    goes on meanwhile: the conversion (~1 ms a frame) and the splicing release the GIL, and the
+    drawing is the run's critical path. At most :data:`QUEUED` frames wait for it.
+
+    :meth:`put` and :meth:`finish` raise what failed on the thread (ffmpeg gone: an OSError
+    whose text begins with :data:`FFMPEG_STOPPED`).
+    """
+
+    QUEUED = 3
+
+    def __init__(self, pipe: Any) -> None:
+        super().__init__(name="frames-to-ffmpeg", daemon=True)
+        self.pipe = pipe
+        self._queue: queue.Queue[tuple[int, Any] | None] = queue.Queue(self.QUEUED)
+        self.error: BaseException | None = None
+
+    def run(self) -> None:
+        try:
+            while (item := self._queue.get()) is not None:
+                frame, image = item
+                try:
+                    self.pipe.write_image(image)
+                except OSError as e:
+                    raise OSError(f"{FFMPEG_STOPPED} at frame {frame} ({e.strerror or e})"
+                                  ) from e
+            self.pipe.flush()
+        except BaseException as e:
+            self.error = e
+
+    def put(self, frame: int, image: Any) -> None:
+        """Queue drawn ``image`` (frame index ``frame``); waits while :data:`QUEUED` wait."""
+        self._put((frame, image))
+
+    def finish(self) -> None:
+        """Write what is queued, flush the pipe and end the thread; raise its error."""
+        if self.is_alive():
+            with contextlib.suppress(BaseException):  # the error below says why
+                self._put(None)
+            self.join()
+        if self.error is not None:
+            raise self.error
+
+    def _put(self, item: tuple[int, Any] | None) -> None:
+        while True:
+            if self.error is not None or not self.is_alive():
+                self.join()
+                raise self.error or RuntimeError("the frame writer's thread has ended")
+            with contextlib.suppress(queue.Full):
+                self._queue.put(item, timeout=0.05)
+                return
 
 
 def main(argv: list[str]) -> int:

@@ -321,3 +321,46 @@ def test_cli_one_process_draws_in_this_process(tmp_path, monkeypatch):
     assert main(["run", "--scene", "finland", "--duration", "0.3", "-q", "--no-metrics",
                  "--one-process", "--out", str(out)]) == 0
     assert out.stat().st_size > 0
+
+
+class _Recorder:
+    """A FramePipe stand-in: records what it was given; fails at frame ``fail_at``."""
+
+    def __init__(self, fail_at: int | None = None) -> None:
+        self.got: list[object] = []
+        self.flushed = False
+        self.fail_at = fail_at
+
+    def write_image(self, image: object) -> None:
+        if self.fail_at is not None and len(self.got) == self.fail_at:
+            raise BrokenPipeError(32, "Broken pipe")
+        self.got.append(image)
+
+    def flush(self) -> None:
+        self.flushed = True
+
+
+def test_the_frame_writer_thread_writes_every_frame_in_order():
+    from rink_sim.render.drawworker import FrameWriter
+
+    pipe = _Recorder()
+    writer = FrameWriter(pipe)
+    writer.start()
+    for k in range(50):
+        writer.put(k, f"image {k}")
+    writer.finish()
+    assert pipe.got == [f"image {k}" for k in range(50)] and pipe.flushed
+    assert not writer.is_alive()
+
+
+def test_the_frame_writer_thread_says_ffmpeg_stopped_and_at_which_frame():
+    from rink_sim.render.drawworker import FFMPEG_STOPPED, FrameWriter
+
+    writer = FrameWriter(_Recorder(fail_at=7))
+    writer.start()
+    with pytest.raises(OSError, match=rf"^{FFMPEG_STOPPED} at frame 7 \(Broken pipe\)"):
+        for k in range(100):  # the failure shows on a later put, or on finish
+            writer.put(k, k)
+        writer.finish()
+    with pytest.raises(OSError, match=FFMPEG_STOPPED):
+        writer.finish()  # and again: it is never lost
