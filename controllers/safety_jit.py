@@ -52,6 +52,15 @@ def in_cache(kernel: Any) -> bool:
         return True
 
 
+def warn_compiling(kernel: Any, logger: str, message: str) -> None:
+    """Log ``message`` as a warning of ``logger`` when numba is about to compile ``kernel``
+    (:func:`in_cache` says its cache holds none): the kernels' ``warn_if_compiling``."""
+    if not in_cache(kernel):
+        import logging
+
+        logging.getLogger(logger).warning(message)
+
+
 # ------------------------------------------------------------------------- the screen
 @njit(cache=True, nogil=True)
 def screen(x: np.ndarray, un: np.ndarray, att: np.ndarray, vel: np.ndarray,

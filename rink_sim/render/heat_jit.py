@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.safety_jit import ENABLED, in_cache, njit
+from controllers.safety_jit import ENABLED, in_cache, njit, warn_compiling
 
 __all__ = ["ENABLED", "cached", "coefficients", "heat_rgbx", "load", "warn_if_compiling"]
 
@@ -146,9 +146,6 @@ def cached() -> bool:
 
 def warn_if_compiling() -> None:
     """Warns (logging) when :func:`heat_rgbx` is about to be compiled."""
-    if not cached():
-        import logging
-
-        logging.getLogger(__name__).warning(
-            "compiling the heatmap's kernel with numba: once per installation, a few seconds; "
-            "later videos load it from the cache")
+    warn_compiling(heat_rgbx, __name__,
+                   "compiling the heatmap's kernel with numba: once per installation, "
+                   "a few seconds; later videos load it from the cache")

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.safety_jit import ENABLED, in_cache, njit
+from controllers.safety_jit import ENABLED, in_cache, njit, warn_compiling
 
 __all__ = ["ENABLED", "cached", "load", "rgbx_to_i420", "warn_if_compiling"]
 
@@ -80,9 +80,6 @@ def cached() -> bool:
 
 def warn_if_compiling() -> None:
     """Warns (logging) when :func:`rgbx_to_i420` is about to be compiled."""
-    if not cached():
-        import logging
-
-        logging.getLogger(__name__).warning(
-            "compiling the video's colour conversion with numba: once per installation, a few "
-            "seconds; later videos load it from the cache")
+    warn_compiling(rgbx_to_i420, __name__,
+                   "compiling the video's colour conversion with numba: once per installation, "
+                   "a few seconds; later videos load it from the cache")

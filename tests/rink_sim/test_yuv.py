@@ -124,3 +124,16 @@ def test_ffmpeg_encodes_the_planes_as_they_are(tmp_path: Path):
         [imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(tmp_path / "v.mp4"),
          "-f", "rawvideo", "-pix_fmt", "yuv420p", "-"], capture_output=True, check=True).stdout
     assert decoded == b"".join(yuv.i420_reference(f).tobytes() for f in frames)
+
+
+@pytest.mark.parametrize("cached", [True, False])
+def test_a_first_compilation_is_announced_and_only_then(monkeypatch, caplog, cached):
+    from controllers import safety_jit
+
+    monkeypatch.setattr(safety_jit, "in_cache", lambda kernel: cached)
+    with caplog.at_level("WARNING"):
+        yuv_jit.warn_if_compiling()
+    said = [r.getMessage() for r in caplog.records if r.name == "rink_sim.render.yuv_jit"]
+    assert said == ([] if cached else [
+        "compiling the video's colour conversion with numba: once per installation, a few "
+        "seconds; later videos load it from the cache"])
