@@ -21,7 +21,9 @@ and of ffmpeg, and what that CPU cost allows on 2 idle cores: the machine is sha
 figures move with other people's jobs and CPU time moves less. The benchmark also checks that
 nothing visible changed: the rendered frames of both trees (a SHA-1 per frame), the finland
 traces (the simulation must not change) and the finland MP4 files are compared byte for byte, and
-where the bytes differ (other encoder settings) frame by frame after decoding.
+where the bytes differ (other encoder settings, another conversion to yuv420p) frame by frame
+after decoding, with how far apart the decoded pictures are (mean and largest difference of the
+samples, PSNR).
 
 Run: ``.venv/bin/python benchmarks/bench_render.py`` (a few minutes on 2 cores;
 ``--seconds 10`` for a quicker look, ``--repeat 3`` for the best of three).
