@@ -11,9 +11,11 @@ every frame into pipe pages is gone. A buffer is reused only once ffmpeg has rea
 bytes handed over less the pipe's fill level, ``FIONREAD``): pages the pipe still refers to are
 never written, and :meth:`FramePipe.flush` waits for the pipe to be empty. Where ``vmsplice`` is
 missing or refused, the buffer is written (``os.write``). Either way ffmpeg reads the very same
-bytes, and the writes happen on the thread that draws, so no second Python thread competes for
-the GIL -- a feeder thread did, and every hand-over of the GIL stalled the simulation's next
-pymunk call by a scheduler time slice on a busy machine.
+bytes, and the writes happen on the calling thread: where one process simulates and draws, no
+second Python thread competes for the GIL -- a feeder thread did, and every hand-over of the GIL
+stalled the simulation's next pymunk call by a scheduler time slice on a busy machine. The
+drawing process, which simulates nothing, calls it from a thread of its own
+(:class:`rink_sim.render.drawworker.FrameWriter`).
 
 The writes never block: a frame goes in as far as the pipe has room (``SPLICE_F_NONBLOCK``, or a
 write of at most the room the fill level leaves). What does not fit yet waits in a backlog of at
