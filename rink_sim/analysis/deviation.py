@@ -33,17 +33,19 @@ def deviation_csv_rows(frames: np.ndarray, t: np.ndarray, dev: np.ndarray) -> st
 
     The frame as an integer, ``t`` to 4 decimals, each deviation to 3 (``%`` formats a float as
     ``format`` does), an empty cell where it is NaN: the cells need no quoting, so a row is
-    its cells joined by commas, formatted at once where every deviation of the frame is
-    known."""
-    fast = "%d,%.4f" + ",%.3f" * dev.shape[1] + "\n"
-    full = np.isfinite(dev).all(axis=1)
+    one ``%`` of a format with ``%.3f`` where a killer is seen and nothing where not. The
+    killers seen change only at line changes, so the formats are made once per pattern of
+    seen killers; a long power play has ~80 killers' columns and ~5 of them seen a frame."""
+    seen = np.isfinite(dev)
+    formats: dict[bytes, str] = {}
     lines = []
-    for k in range(len(frames)):
-        if full[k]:
-            lines.append(fast % (int(frames[k]), t[k], *dev[k].tolist()))
-        else:
-            cells = ["" if not math.isfinite(v) else f"{v:.3f}" for v in dev[k].tolist()]
-            lines.append(",".join([str(int(frames[k])), f"{t[k]:.4f}", *cells]) + "\n")
+    for k, row in enumerate(dev.tolist()):
+        key = seen[k].tobytes()
+        fmt = formats.get(key)
+        if fmt is None:
+            fmt = formats[key] = "%d,%.4f" + "".join(",%.3f" if s else "," for s in seen[k]) \
+                + "\n"
+        lines.append(fmt % (int(frames[k]), t[k], *(v for v in row if math.isfinite(v))))
     return "".join(lines)
 
 

@@ -13,6 +13,9 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hs
+from hypothesis.extra import numpy as hnp
 
 from controllers.params import Params
 from rink_sim.analysis.deviation import deviation_csv_rows, deviations
@@ -80,6 +83,25 @@ def test_blocks_joined_are_the_whole(run, cuts):
                                           deviations(fr.defenders[a:b], real[a:b]))
                        for a, b in zip(edges, edges[1:], strict=False))
     assert dev_rows == deviation_csv_rows(fr.frames, fr.t, dev)
+
+
+def csv_rows_cell_by_cell(frames: np.ndarray, t: np.ndarray, dev: np.ndarray) -> str:
+    """The deviation CSV's rows written cell by cell (the former code): the reference."""
+    lines = []
+    for k in range(len(frames)):
+        cells = ["" if not math.isfinite(v) else f"{v:.3f}" for v in dev[k].tolist()]
+        lines.append(",".join([str(int(frames[k])), f"{t[k]:.4f}", *cells]) + "\n")
+    return "".join(lines)
+
+
+@settings(max_examples=60, deadline=None)
+@given(hnp.arrays(np.float64, hs.tuples(hs.integers(0, 12), hs.integers(1, 9)),
+                  elements=hs.one_of(hs.just(math.nan), hs.floats(-1e3, 1e5))),
+       hs.floats(0, 1e4))
+def test_deviation_rows_are_those_written_cell_by_cell(dev, t0):
+    frames = np.arange(len(dev)) + 7
+    t = t0 + frames / 29.97
+    assert deviation_csv_rows(frames, t, dev) == csv_rows_cell_by_cell(frames, t, dev)
 
 
 def test_summary_by_hand(run):
