@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.safety_jit import ENABLED, in_cache, njit, warn_compiling
+from controllers.safety_jit import ENABLED, njit, warn_compiling
 
-__all__ = ["ENABLED", "cached", "load", "rgbx_to_i420", "warn_if_compiling"]
+__all__ = ["ENABLED", "load", "rgbx_to_i420", "warn_if_compiling"]
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
@@ -70,12 +70,6 @@ def load() -> None:
     call), while the drawing process sets up rather than on its first frame."""
     rgbx_to_i420(np.zeros(4, np.uint32), 2, 2, np.zeros((3, 3), np.int32), 15,
                  np.empty(6, np.uint8))
-
-
-def cached() -> bool:
-    """Whether :func:`rgbx_to_i420` is in numba's on-disk cache for this source (True without
-    numba's JIT)."""
-    return in_cache(rgbx_to_i420)
 
 
 def warn_if_compiling() -> None:
