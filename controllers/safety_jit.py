@@ -43,7 +43,8 @@ def in_cache(kernel: Any) -> bool:
     """Whether numba's on-disk cache (``cache=True``: beside the kernel's module or under
     ``NUMBA_CACHE_DIR``) holds the compiled ``kernel`` for its source as it is, so a process
     loads it instead of compiling it; True without numba's JIT (nothing to compile). Every
-    compiled module's ``cached()`` asks this, to warn before a first compilation."""
+    compiled module asks this (its ``cached()``, or :func:`warn_compiling`) to warn before a
+    first compilation."""
     if not ENABLED:
         return True
     try:  # numba's own cache index, keyed by the source file's stamp

@@ -21,7 +21,6 @@ import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 from rink_sim.render.feed import FrameFeed, stop_child
@@ -107,13 +106,6 @@ class DrawChild:
             with contextlib.suppress(OSError):
                 os.close(self._video_r)
             self._video_r = None
-
-    def __enter__(self) -> DrawChild:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        self.close()
 
 
 @contextlib.contextmanager

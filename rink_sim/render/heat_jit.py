@@ -30,9 +30,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.safety_jit import ENABLED, in_cache, njit, warn_compiling
+from controllers.safety_jit import ENABLED, njit, warn_compiling
 
-__all__ = ["ENABLED", "cached", "coefficients", "heat_rgbx", "load", "warn_if_compiling"]
+__all__ = ["ENABLED", "coefficients", "heat_rgbx", "load", "warn_if_compiling"]
 
 PRECISION_BITS = 22
 """Pillow's fixed-point fraction bits for 8-bit resampling (``32 - 8 - 2``)."""
@@ -136,12 +136,6 @@ def load(code_type: type = np.uint16) -> None:
     for out in (np.empty((1, 1), np.uint32), np.empty((1, 2), np.uint32)[:, :1]):
         # into a buffer, and into a window of the frame's own pixels (HeatLayer.paste_cells)
         heat_rgbx(np.zeros((1, 1), np.uint8), 1, 1, codes, np.zeros(256, np.uint32), out)
-
-
-def cached() -> bool:
-    """Whether :func:`heat_rgbx` is in numba's on-disk cache for this source (True without
-    numba's JIT)."""
-    return in_cache(heat_rgbx)
 
 
 def warn_if_compiling() -> None:
