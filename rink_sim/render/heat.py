@@ -179,6 +179,7 @@ class HeatLayer:
         _, codes, table = self._table(background)
         ox, oy = self.box[:2]
         where = codes[box[1] - oy:box[3] - oy, box[0] - ox:box[2] - ox]
+        rgbx = self._rgbx[:size[0] * size[1]].reshape(size[::-1])  # packed R, G, B, X bytes
         if self._jit is not None and size[0] >= levels.shape[1] and size[1] >= levels.shape[0]:
             inside = 0 <= box[0] and 0 <= box[1] and box[2] <= img.width and \
                 box[3] <= img.height
@@ -190,7 +191,6 @@ class HeatLayer:
                                     frame[box[1]:box[3], box[0]:box[2]])
                 del frame, view, keep  # Pillow's memory is let go of only now
                 return
-            rgbx = self._rgbx[:size[0] * size[1]].reshape(size[::-1])  # packed R, G, B, X
             self._jit.heat_rgbx(levels, size[0], size[1], where, table, rgbx)
         else:
             level = np.asarray(Image.fromarray(levels, "L").resize(size,
@@ -199,7 +199,6 @@ class HeatLayer:
                 self._index = np.empty(self._index.size, dtype=codes.dtype)
             index = self._index[:level.size].reshape(level.shape)
             np.add(where, level, out=index)
-            rgbx = self._rgbx[:size[0] * size[1]].reshape(size[::-1])  # packed R, G, B, X
             # every index is in range (256 x pair + level): "wrap" never wraps, and numpy's
             # take runs it faster than "clip"
             table.take(index, mode="wrap", out=rgbx)
