@@ -75,7 +75,7 @@ Y_OFFSET = (16 << SHIFT) + (1 << (SHIFT - 1))
 """Added to a pixel's luma sum before the shift: 16, and one half (rounding half up)."""
 C_OFFSET = (128 << (SHIFT + 2)) + (1 << (SHIFT + 1))
 """Added to a 2x2 block's chroma sum (four pixels) before the shift by ``SHIFT + 2``: 128, and
-one half."""
+one half (an even number: the compiled pass adds half of it to each of the block's columns)."""
 
 
 def i420_reference(rgb: np.ndarray) -> np.ndarray:
@@ -200,12 +200,8 @@ def i420(image: Image.Image, out: np.ndarray, jit: ModuleType | None = None) -> 
     if jit is None:
         dest[:] = i420_reference(np.asarray(image))
         return dest
-    got = rgbx_view(image)
-    if got is None:
-        jit.rgbx_to_i420(np.frombuffer(pack_rgbx(image), dtype=np.uint32), h, w, COEFFS, SHIFT,
-                         dest)
-        return dest
-    view, keep = got
-    jit.rgbx_to_i420(view, h, w, COEFFS, SHIFT, dest)
-    del view, keep  # Pillow's memory is let go of only now
+    got = rgbx_view(image)  # Pillow's memory in place, else the pixels packed into bytes
+    pixels = got[0] if got is not None else np.frombuffer(pack_rgbx(image), dtype=np.uint32)
+    jit.rgbx_to_i420(pixels, h, w, COEFFS, SHIFT, Y_OFFSET, C_OFFSET, dest)
+    del pixels, got  # Pillow's memory is let go of only now
     return dest

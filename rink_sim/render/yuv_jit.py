@@ -20,14 +20,15 @@ __all__ = ["ENABLED", "load", "rgbx_to_i420", "warn_if_compiling"]
 
 @njit(cache=True, nogil=True, boundscheck=False)
 def rgbx_to_i420(rgbx: np.ndarray, h: int, w: int, coeffs: np.ndarray, shift: int,
-                 out: np.ndarray) -> None:
+                 y_offset: int, c_offset: int, out: np.ndarray) -> None:
     """``out[:w·h·3/2]`` = the I420 bytes of the frame ``rgbx`` ((w·h,) uint32, a pixel's R, G,
     B in its low three bytes; h and w even), with the fixed-point ``coeffs`` ((3, 3) int32, rows
-    Y, Cb, Cr) of ``shift`` fraction bits (:data:`rink_sim.render.yuv.COEFFS`, ``SHIFT``)."""
+    Y, Cb, Cr) of ``shift`` fraction bits and the offsets added before the shifts
+    (:data:`rink_sim.render.yuv.COEFFS`, ``SHIFT``, ``Y_OFFSET``, ``C_OFFSET``)."""
     n = h * w
     cw = w // 2
     ry, gy, by = np.int32(coeffs[0, 0]), np.int32(coeffs[0, 1]), np.int32(coeffs[0, 2])
-    y_off = np.int32((16 << shift) + (1 << (shift - 1)))  # 16, and a half: rounds half up
+    y_off = np.int32(y_offset)
     for i in range(n):
         p = rgbx[i]
         r = np.int32(p & 255)
@@ -36,9 +37,9 @@ def rgbx_to_i420(rgbx: np.ndarray, h: int, w: int, coeffs: np.ndarray, shift: in
         out[i] = np.uint8((ry * r + gy * g + by * b + y_off) >> shift)
     ru, gu, bu = np.int32(coeffs[1, 0]), np.int32(coeffs[1, 1]), np.int32(coeffs[1, 2])
     rv, gv, bv = np.int32(coeffs[2, 0]), np.int32(coeffs[2, 1]), np.int32(coeffs[2, 2])
-    # 128 and a half, over four pixels: each of a block's two column sums carries half of it,
-    # so they stay >= 0 and two of them fit one uint64
-    half = np.int32(((128 << (shift + 2)) + (1 << (shift + 1))) // 2)
+    # each of a block's two column sums carries half the offset (an even number), so they stay
+    # >= 0 and two of them fit one uint64
+    half = np.int32(c_offset // 2)
     cu = np.empty(w, np.uint32)
     cv = np.empty(w, np.uint32)
     pu = cu.view(np.uint64)
@@ -68,7 +69,7 @@ def rgbx_to_i420(rgbx: np.ndarray, h: int, w: int, coeffs: np.ndarray, shift: in
 def load() -> None:
     """Load :func:`rgbx_to_i420`'s machine code now (numba reads its cache on a kernel's first
     call), while the drawing process sets up rather than on its first frame."""
-    rgbx_to_i420(np.zeros(4, np.uint32), 2, 2, np.zeros((3, 3), np.int32), 15,
+    rgbx_to_i420(np.zeros(4, np.uint32), 2, 2, np.zeros((3, 3), np.int32), 15, 0, 0,
                  np.empty(6, np.uint8))
 
 
