@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rink_sim.cli.common import (
     DEFAULT_OUT,
@@ -22,6 +22,9 @@ from rink_sim.cli.common import (
 )
 from rink_sim.cli.guards import check_outputs, scene_input
 from rink_sim.errors import ConfigError
+
+if TYPE_CHECKING:
+    from rink_sim.render.drawspawn import DrawChild
 
 MAX_PANELS = 6
 """Most runs one compare video stacks."""
@@ -203,7 +206,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return _run(args, child)
 
 
-def _run(args: argparse.Namespace, child: Any) -> int:
+def _run(args: argparse.Namespace, child: DrawChild | None) -> int:
     from rink_sim.runs.runner import RunOutputs, run_scene
     from rink_sim.sim.scene import load_scene
     from rink_sim.sim.trace import meta_path_for
@@ -272,7 +275,7 @@ def _run(args: argparse.Namespace, child: Any) -> int:
                render_options=opts,
                meanwhile=metrics if video is not None and not args.no_metrics else None,
                draw_process=False if args.one_process else None,
-               drawing_child=child if video is not None else None)
+               drawing_child=child)
     with contextlib.ExitStack() as stack:
         proc = None
         if video is None and not args.one_process:

@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from rink_sim.sim.simulation import Simulation
 from rink_sim.sim.skater_world import SkaterWorld
 from rink_sim.sim.trace import TraceWriter, meta_path_for, write_meta
 from rink_sim.sim.world import WorldParams
+
+if TYPE_CHECKING:
+    from rink_sim.render.drawspawn import DrawChild
 
 
 @dataclass(frozen=True)
@@ -145,7 +148,7 @@ def run_scene(
     draw_process: bool | None = None,
     observe: Callable[[TraceFrame], None] | None = None,
     trace_writer: Callable[[Path], TraceWriter] | None = None,
-    drawing_child: Any = None,
+    drawing_child: DrawChild | None = None,
 ) -> RunResult:
     """Simulate ``scene`` and write the requested outputs.
 
@@ -289,7 +292,8 @@ def make_renderer(scene: Scene, params: Params, options: Any = None) -> Any:
 
 
 def _start_drawing(stack: contextlib.ExitStack, scene: Scene, params: Params,
-                   outputs: RunOutputs, render_options: Any, child: Any = None) -> Any:
+                   outputs: RunOutputs, render_options: Any, child: DrawChild | None = None
+                   ) -> Any:
     """Open the MP4 (ffmpeg) and the drawing process feeding it (``child``, one started early,
     else a new one), inside ``stack``; the snapshot frame, if any, goes to a temporary PNG
     renamed once the MP4 is published."""
