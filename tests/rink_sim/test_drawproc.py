@@ -139,7 +139,7 @@ def test_an_early_child_that_died_is_one_clear_error_and_leaves_nothing(tmp_path
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_run_that_fails_before_drawing_kills_its_early_child(tmp_path, capsys):
+def test_a_run_that_fails_before_drawing_kills_its_early_child(tmp_path, capsys, monkeypatch):
     """A bad scene is found after the drawing process has started: exit status 2, the error,
     and no drawing process left running."""
     from rink_sim.cli.main import main
@@ -153,10 +153,8 @@ def test_a_run_that_fails_before_drawing_kills_its_early_child(tmp_path, capsys)
 
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
-    import unittest.mock
-
-    with unittest.mock.patch.object(drawspawn.DrawChild, "__init__", spy):
-        code = main(["run", "--scene", str(bad), "--out", str(tmp_path / "v.mp4"), "-q"])
+    monkeypatch.setattr(drawspawn.DrawChild, "__init__", spy)
+    code = main(["run", "--scene", str(bad), "--out", str(tmp_path / "v.mp4"), "-q"])
     assert code == 2
     assert "bad.json" in capsys.readouterr().err
     assert len(started) == 1 and started[0].returncode is not None
