@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import io
 import os
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -144,6 +145,27 @@ def chart_paths(path: str | os.PathLike[str], formats: Sequence[str] = FORMATS) 
     p = Path(path)
     stem = p.with_suffix("") if p.suffix.lower() in (".png", ".svg") else p
     return [stem.with_name(f"{stem.name}.{f}") for f in formats]
+
+
+def import_lean() -> None:
+    """Import matplotlib (:func:`_matplotlib`) without the ~0.2 s of CPU it spends writing the
+    ``set`` method's signature and docstring of each of its ~100 artist classes as it defines
+    them (``Artist.__init_subclass__``): for ``help()`` and IDEs only, nothing drawn depends on
+    them (``set`` itself stays ``Artist.set``, and the tests compare the charts' bytes). Only for
+    a process of ours that draws and nothing else, the metrics process
+    (:mod:`rink_sim.runs.metricworker`); a matplotlib without that hook imports as usual."""
+    import matplotlib.artist
+
+    artist = matplotlib.artist.Artist
+    hook = "_update_set_signature_and_docstring"
+    had = artist.__dict__.get(hook)
+    if "matplotlib.figure" not in sys.modules and isinstance(had, classmethod):
+        setattr(artist, hook, classmethod(lambda cls: None))
+        try:
+            _matplotlib()
+        finally:
+            setattr(artist, hook, had)
+    _matplotlib()
 
 
 def _matplotlib() -> Any:

@@ -22,22 +22,27 @@ does exactly numpy's arithmetic:
   a subtraction and a maximum: exact in any order).
 
 So J, the house protection and the centroid error are the very bits of the numpy reference (the
-tests compare them on real and degenerate frames). numba is imported with this module: import it
-only where the compiled path is wanted (:func:`rink_sim.analysis.frame_terms.kernel`). The
-kernels are cached on disk (numba's ``cache=True``, ``NUMBA_CACHE_DIR`` if set), so only the
-first run of an installation compiles them.
+tests compare them on real and degenerate frames). :data:`AHEAD` is :func:`grid_terms` compiled
+ahead of time (:mod:`rink_sim.aot`), which the metrics process loads without numba. numba is
+imported with this module: import it only where the compiled path is wanted
+(:func:`rink_sim.analysis.frame_terms.kernel`). The kernels are cached on disk (numba's
+``cache=True``, ``NUMBA_CACHE_DIR`` if set), so only the first run of an installation compiles
+them.
 """
 
 from __future__ import annotations
 
 import math
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 
 from controllers.safety_jit import ENABLED, in_cache, njit
 from controllers.simd_jit import lanes8
+from rink_sim.aot import Kernels
 
-__all__ = ["ENABLED", "cached", "grid_terms", "load", "pairwise"]
+__all__ = ["AHEAD", "ENABLED", "cached", "grid_terms", "load", "pairwise"]
 
 PW_BLOCKSIZE = 128
 """numpy's block size of the pairwise sum (``loops_utils.h.src``)."""
@@ -231,3 +236,54 @@ def cached() -> bool:
     """Whether :func:`grid_terms` is in numba's on-disk cache for this source (True without
     numba's JIT: nothing to compile)."""
     return in_cache(grid_terms)
+
+
+def _exports() -> list[tuple[str, Any, Any]]:
+    from numba import types
+
+    def arr(dtype: Any, ndim: int) -> Any:
+        return types.Array(dtype, ndim, "C")
+
+    f8 = types.float64
+    signature = types.UniTuple(f8, 4)(
+        arr(types.float32, 2), arr(f8, 1), arr(f8, 1), f8, arr(f8, 2), arr(types.int64, 2), f8,
+        arr(f8, 2), arr(f8, 1), arr(f8, 1), arr(f8, 1))
+    return [("grid_terms", grid_terms, signature)]
+
+
+def check_module(module: ModuleType, cases: int = 400, seed: int = 20220212) -> str | None:
+    """None when ``module.grid_terms`` (the ahead-of-time build) gives :func:`grid_terms`' very
+    bits on ``cases`` random frames (1 to 7 defenders, on and off the grid, some one cell apart,
+    cells without mass, absent trace centroids, with and without house cells), else the first
+    difference."""
+    rng = np.random.default_rng(seed)
+    ny, nx = 26, 61
+    xs = np.linspace(-30.0, 30.0, nx)
+    ys = np.linspace(-12.5, 12.5, ny)
+    runs = np.array([[r, 40, 52] for r in range(8, 18)], dtype=np.int64)
+    prod = np.empty(ny * nx)
+    hbuf, sbuf = np.empty(runs.shape[0] * 12), np.empty(runs.shape[0] * 12)
+    for k in range(cases):
+        n = int(rng.integers(1, 8))
+        phi_t = rng.random((nx, ny), dtype=np.float32)
+        if k % 5 == 0:
+            phi_t[rng.random((nx, ny)) < 0.3] = 0.0
+        d = rng.uniform((-35.0, -15.0), (35.0, 15.0), (n, 2))
+        if n > 1 and k % 3 == 0:
+            d[1] = (d[0, 0], d[0, 1] + (ys[1] - ys[0]))
+        cent = d + rng.normal(0.0, 0.5, (n, 2))
+        cent[rng.random((n, 2)) < 0.2] = np.nan
+        house = runs if k % 4 else runs[:0]
+        args = (phi_t, xs, ys, 0.01, d, house, 4.0, cent, prod, hbuf, sbuf)
+        want, got = grid_terms(*args), module.grid_terms(*args)
+        if np.asarray(want).tobytes() != np.asarray(got, dtype=float).tobytes():
+            return f"case {k}: {got} where numba's JIT gives {want}"
+    return None
+
+
+AHEAD = Kernels(name="rink_sim_frame", what="the metrics' grid kernel", exports=_exports,
+                sources=("rink_sim.analysis.frame_jit", "controllers.simd_jit",
+                         "controllers.safety_jit"),
+                check=check_module)
+""":func:`grid_terms` compiled ahead of time (:func:`rink_sim.aot.ensure` with
+``"rink_sim.analysis.frame_jit:AHEAD"``)."""

@@ -77,6 +77,25 @@ def kernel(frames: int | None = None) -> ModuleType | None:
     return frame_jit
 
 
+def ahead_of_time() -> str | None:
+    """The path of :func:`rink_sim.analysis.frame_jit.grid_terms` compiled ahead of time
+    (:mod:`rink_sim.aot`), for the metrics process to load without numba; built first (once,
+    with a warning) when missing. None when :data:`USE_KERNEL` is off, numba's JIT is not
+    there, or the module cannot be had (then the process loads numba's kernel)."""
+    if not USE_KERNEL:
+        return None
+    try:
+        from rink_sim.analysis import frame_jit
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return None
+    if not frame_jit.ENABLED:
+        return None
+    from rink_sim import aot
+
+    path = aot.ensure(frame_jit.AHEAD, "rink_sim.analysis.frame_jit:AHEAD")
+    return None if path is None else str(path)
+
+
 def house_runs(house: np.ndarray) -> np.ndarray:
     """The True cells of the (ny, nx) mask ``house`` as runs ``(row, first column, end
     column)``, (R, 3) int64 in row-major order: what the compiled

@@ -19,7 +19,6 @@ import contextlib
 import queue
 import sys
 import threading
-from collections.abc import Iterator
 from typing import Any
 
 FFMPEG_STOPPED = "ffmpeg stopped reading"
@@ -28,39 +27,17 @@ failure is then the first cause, any other error line is (and makes ffmpeg fail 
 left unfinished)."""
 
 
-class _NoScipy:
-    """An import finder that says scipy is not there (:func:`_no_scipy`)."""
-
-    def find_spec(self, name: str, path: Any = None, target: Any = None) -> None:
-        if name == "scipy" or name.startswith("scipy."):
-            raise ModuleNotFoundError(f"no scipy while the drawing's kernels load: {name}",
-                                      name=name)
-
-
-@contextlib.contextmanager
-def _no_scipy() -> Iterator[None]:
-    """numba's first kernel imports ``scipy.linalg`` to see whether its ``np.dot`` may call a
-    BLAS: ~0.15 s of the drawing process's start-up, on the run's critical path, for kernels
-    that call none. While the kernels load, scipy cannot be imported, so numba finds no BLAS
-    at once; afterwards scipy imports as usual (the ghosts' matching uses scipy.optimize)."""
-    finder = _NoScipy()
-    sys.meta_path.insert(0, finder)
-    try:
-        yield
-    finally:
-        sys.meta_path.remove(finder)
-
-
 def draw(ring: int, ctrl: int, ack: int, video: int) -> int:
     """Draw every frame of the feed into ffmpeg's stdin ``video``; the exit status."""
     from PIL import Image
 
+    from rink_sim.numbastart import no_scipy
     from rink_sim.render import heat, yuv
     from rink_sim.render.feed import read_feed
     from rink_sim.render.pipe import FramePipe
     from rink_sim.render.renderer import Renderer
 
-    with _no_scipy():  # numba and the kernels load while the parent builds the defence
+    with no_scipy():  # numba and the kernels load while the parent builds the defence
         heat._kernel()
         yuv.kernel()
     frames = read_feed(ring, ctrl, ack)

@@ -3,7 +3,9 @@
 A frame's metrics need only that frame (the grid terms, :mod:`rink_sim.analysis.grid_pass`,
 most of the cost; the grid-free measures, :mod:`rink_sim.analysis.frame_measures`).
 :class:`MetricsProcess` starts a child (:mod:`rink_sim.runs.metricworker`) before the
-simulation, which loads numba's kernel and matplotlib while the defence is built, and hands it
+simulation, which loads its grid kernel (compiled ahead of time, :mod:`rink_sim.aot`, when this
+process has it: :func:`~rink_sim.analysis.frame_terms.ahead_of_time`, built on the first run
+that needs it) and matplotlib while the defence is built, and hands it
 each frame's trace numbers (:func:`~rink_sim.sim.trace_rows.frame_numbers`, read as the trace
 file holds them by :func:`numbers_values`, so the child computes what
 :func:`rink_sim.analysis.metrics.evaluate` would from the file), :data:`BATCH` to a message.
@@ -195,11 +197,10 @@ class MetricsProcess:
         from rink_sim.render.feed import FrameFeed
 
         try:
-            setup = pickle.dumps({"scene": self.scene, "params": self.params,
-                                  "chart": self.scene.defenders_real is not None,
-                                  "measure": self.measure},
-                                 protocol=pickle.HIGHEST_PROTOCOL)
-            self._feed = feed = FrameFeed(capacity=max(16 << 20, 4 * len(setup)))
+            setup = {"scene": self.scene, "params": self.params,
+                     "chart": self.scene.defenders_real is not None, "measure": self.measure}
+            size = len(pickle.dumps(setup, protocol=pickle.HIGHEST_PROTOCOL))
+            self._feed = feed = FrameFeed(capacity=max(16 << 20, 4 * size + (64 << 10)))
             self._log = tempfile.TemporaryFile()
             self._proc = subprocess.Popen(
                 [sys.executable, "-P", "-m", self.WORKER,
@@ -207,7 +208,11 @@ class MetricsProcess:
                 pass_fds=feed.child_fds, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                 stderr=self._log, close_fds=True, process_group=0, env=_child_env())
             feed.spawned()
-            feed.send(setup)
+            if self.measure:  # while the child starts: its grid kernel, compiled ahead of time
+                from rink_sim.analysis.frame_terms import ahead_of_time
+
+                setup["kernel"] = ahead_of_time()
+            feed.send(pickle.dumps(setup, protocol=pickle.HIGHEST_PROTOCOL))
         except Exception as e:  # no child: the metrics run here after the run
             self._fail(f"cannot start the metrics process: {e}")
         except BaseException:

@@ -1,20 +1,21 @@
 """The metrics process: ``python -m rink_sim.runs.metricworker RING CTRL ACK``.
 
 Started by :class:`rink_sim.runs.metricproc.MetricsProcess`, never by hand. It reads the set-up
-(the scene, the parameters as the sidecar holds them, whether to draw the matched chart) and
-then one batch of frames after another from the feed (:func:`rink_sim.render.feed.read_feed`):
-it adds each frame to a :class:`~rink_sim.analysis.grid_pass.GridPass` (the compiled kernel
-when numba is there, numpy's two passes otherwise), measures the batch's grid-free metrics
-(:func:`rink_sim.analysis.frame_measures.measure`, the matched distance and the deviations
-included) and formats its rows of the metrics and deviation CSVs, so that at the end of the
-stream only the summary is left. Told to (a ``("trace", path, defender ids)`` message), it also
-appends each frame's trace rows to the parent's temporary trace file
-(:mod:`rink_sim.runs.childtrace`). It then writes its answers, pickled, to its standard output
-(the only thing written there: anything else printed goes to standard error): the
-:class:`~rink_sim.runs.metricanswer.TraceDone` of the trace's rows first, when it wrote them,
-then the :class:`~rink_sim.runs.metricproc.Precomputed` metrics, then, for scenes with real
-defenders, the :class:`~rink_sim.runs.metricproc.MatchedChart` (drawn while the parent writes
-the files).
+(the scene, the parameters as the sidecar holds them, whether to draw the matched chart, the grid
+kernel compiled ahead of time when the parent has it) and then one batch of frames after another
+from the feed (:func:`rink_sim.render.feed.read_feed`): it adds each frame to a
+:class:`~rink_sim.analysis.grid_pass.GridPass` (the kernel: the module compiled ahead of time,
+loaded without numba (:mod:`rink_sim.aot`); without it numba's, loaded without scipy
+(:mod:`rink_sim.numbastart`); numpy's two passes without numba), measures the batch's grid-free
+metrics (:func:`rink_sim.analysis.frame_measures.measure`, the matched distance and the deviations
+included) and formats its rows of the metrics and deviation CSVs, so that at the end of the stream
+only the summary is left. Told to (a ``("trace", path, defender ids)`` message), it also appends
+each frame's trace rows to the parent's temporary trace file (:mod:`rink_sim.runs.childtrace`). It
+then writes its answers, pickled, to its standard output (the only thing written there: anything
+else printed goes to standard error): the :class:`~rink_sim.runs.metricanswer.TraceDone` of the
+trace's rows first, when it wrote them, then the :class:`~rink_sim.runs.metricproc.Precomputed`
+metrics, then, for scenes with real defenders, the :class:`~rink_sim.runs.metricproc.MatchedChart`
+(drawn while the parent writes the files).
 
 Exit status: 0 with the answer written; 1 on an error, with one line on stderr; 3 when the
 parent went away without ending the stream. Ctrl-C is the parent's to handle (it kills this
@@ -68,17 +69,21 @@ class Meter:
         from controllers.params import Params
         from rink_sim.analysis.frame_terms import CoverageFrames, kernel
         from rink_sim.analysis.grid_pass import GridPass
+        from rink_sim.numbastart import no_scipy
 
         self.setup = setup
         self.scene, self.prm = setup["scene"], Params.from_dict(setup["params"])
         self.chart = bool(setup["chart"])
-        jit = kernel()  # numba and the cached kernel load now, while the parent simulates
-        if jit is not None:
-            jit.load()
+        jit = _ahead(setup.get("kernel"))
+        if jit is None:
+            with no_scipy():  # numba and the cached kernel load now, while the parent simulates
+                jit = kernel()
+                if jit is not None:
+                    jit.load()
         if self.chart:
-            from rink_sim.analysis.charts import _matplotlib
+            from rink_sim.analysis.charts import import_lean
 
-            _matplotlib()
+            import_lean()
         self.geom = geom = self.scene.rink.density_geometry(self.prm)
         self.gp = GridPass(CoverageFrames(DensityGrid(self.scene.rink.outline, self.prm, geom),
                                           geom), jit)
@@ -150,6 +155,21 @@ class Meter:
         panel = matched_panel(t_all, matched, scene.name, self.prm.p)
         _send(out, MatchedChart(t_all, matched,
                                 render_chart(panel) if panel is not None else None))
+
+
+def _ahead(path: str | None) -> Any:
+    """The grid kernel compiled ahead of time at ``path`` (:mod:`rink_sim.aot`, no numba), or
+    None (none given, or it does not load: numba's kernel then, the same numbers)."""
+    if path is None:
+        return None
+    from rink_sim import aot
+
+    try:
+        return aot.load(path)
+    except (ImportError, OSError) as e:
+        print(f"the grid kernel compiled ahead of time does not load ({e}); numba's instead",
+              file=sys.stderr)
+        return None
 
 
 class TraceRows:

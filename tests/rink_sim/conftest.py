@@ -17,3 +17,29 @@ def cover() -> CoverageFrames:
     rink = Rink.from_preset("paper")
     geom = rink.density_geometry(prm)
     return CoverageFrames(DensityGrid(rink.outline, prm, geom), geom)
+
+
+def has_c_compiler() -> bool:
+    """Whether numba's pycc can build here (it compiles a small C wrapper)."""
+    import shutil
+    import sysconfig
+
+    cc = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    return any(shutil.which(c) for c in (cc, "cc", "gcc", "clang"))
+
+
+@pytest.fixture(scope="session")
+def ahead_kernel():
+    """The grid kernel compiled ahead of time (rink_sim.aot), loaded as the metrics process
+    loads it: built once into numba's cache folder (the suite's, under .venv) when missing."""
+    from controllers import safety_jit
+    from rink_sim import aot
+    from rink_sim.analysis.frame_terms import ahead_of_time
+
+    if not safety_jit.ENABLED:
+        pytest.skip("numba is not installed: no ahead-of-time kernel")
+    if not has_c_compiler():
+        pytest.skip("no C compiler: the metrics process uses numba's JIT kernel instead")
+    path = ahead_of_time()
+    assert path is not None, "the ahead-of-time build failed: see its .failed file"
+    return aot.load(path)

@@ -9,6 +9,9 @@
   on one spot, a bisector through cell centres, defenders off the grid, 1 and 7 defenders) and on
   hypothesis' frames;
 * :func:`evaluate` gives the same metrics with and without the kernel.
+
+The grid-terms tests run against both builds of the kernel: numba's JIT and the module compiled
+ahead of time (:mod:`rink_sim.aot`) that the metrics process loads.
 """
 
 from __future__ import annotations
@@ -48,6 +51,12 @@ def jit():
     mod = frame_terms.kernel()
     assert mod is not None
     return mod
+
+
+@pytest.fixture(params=["jit", "ahead"])
+def grid_kernel(request, jit):
+    """The module whose ``grid_terms`` a test checks: numba's JIT, or the ahead-of-time build."""
+    return jit if request.param == "jit" else request.getfixturevalue("ahead_kernel")
 
 
 # ---------------------------------------------------------------- numpy's pairwise sum
@@ -120,28 +129,28 @@ VEL = np.array([[1.0, 0.5], [-0.5, 0.2], [0.0, 0.0], [0.3, -1.0], [-2.0, 0.1]])
     ("seven defenders", [[3, 3], [9, 27], [15, 15], [21, 6], [27, 24], [6, 15], [24, 12]]),
     ("twelve defenders", [[x, y] for x in (4.0, 12.0, 20.0, 28.0) for y in (5.0, 15.0, 25.0)]),
 ])
-def test_degenerate_frames(cover, jit, name, d):
+def test_degenerate_frames(cover, grid_kernel, name, d):
     d = np.asarray(d, float)
     for holder in (None, 1):
         cent = true_centroids(cover, ATT, VEL, holder, d)
-        check(cover, jit, ATT, VEL, holder, d, cent)
-        check(cover, jit, ATT, VEL, holder, d, np.full_like(cent, np.nan))  # none finite
+        check(cover, grid_kernel, ATT, VEL, holder, d, cent)
+        check(cover, grid_kernel, ATT, VEL, holder, d, np.full_like(cent, np.nan))  # none finite
         cent[0] = [np.nan, 3.0]  # one axis only
-        check(cover, jit, ATT, VEL, holder, d, cent)
+        check(cover, grid_kernel, ATT, VEL, holder, d, cent)
 
 
-def test_lowest_index_wins_a_tie(cover, jit):
+def test_lowest_index_wins_a_tie(cover, grid_kernel):
     # two defenders on one spot: the first takes every cell, so only its centroid counts;
     # a wrong trace centroid for the second (which has no mass) must not show in the error
     d = np.array([[10.0, 12.0], [10.0, 12.0]])
     _, _, cm, mx, my = cover.frame(ATT, VEL, None, d)
     assert cm[0] > 0 and cm[1] == 0
     cent = np.array([[mx[0] / cm[0], my[0] / cm[0]], [1000.0, 1000.0]])
-    got = cover.grid_terms(ATT, VEL, None, d, None, cent, jit=jit)
+    got = cover.grid_terms(ATT, VEL, None, d, None, cent, jit=grid_kernel)
     assert got[2] == centroid_error(cm, mx, my, cent) < 1e-9
 
 
-def test_empty_house_gives_nan(jit):
+def test_empty_house_gives_nan(grid_kernel):
     prm = Params()
     rink = Rink.from_preset("paper")
     geom = rink.density_geometry(prm)
@@ -150,14 +159,14 @@ def test_empty_house_gives_nan(jit):
     cov._house_runs = cov._house_runs[:0]
     d = np.array([[5.0, 5.0], [25.0, 25.0]])
     cent = true_centroids(cov, ATT, VEL, None, d)
-    check(cov, jit, ATT, VEL, None, d, cent)
-    assert math.isnan(cov.grid_terms(ATT, VEL, None, d, None, cent, jit=jit)[1])
+    check(cov, grid_kernel, ATT, VEL, None, d, cent)
+    assert math.isnan(cov.grid_terms(ATT, VEL, None, d, None, cent, jit=grid_kernel)[1])
 
 
 @given(st.lists(st.tuples(st.floats(-3, 33), st.floats(-3, 33)), min_size=1, max_size=8),
        st.lists(st.tuples(st.floats(0, 30), st.floats(0, 30)), min_size=0, max_size=6),
        st.integers(-1, 5), st.booleans())
-def test_grid_terms_hypothesis(cover, d, att, holder, snap):
+def test_grid_terms_hypothesis(cover, ahead_kernel, d, att, holder, snap):
     d = np.array(d, float)
     if snap:  # on cell centres: ties between defenders become likely
         d = np.round(d * 2) / 2 + 0.05
@@ -166,6 +175,7 @@ def test_grid_terms_hypothesis(cover, d, att, holder, snap):
     vel = np.zeros_like(att)
     cent = true_centroids(cover, att, vel, h, d)
     check(cover, jit_module(), att, vel, h, d, cent)
+    check(cover, ahead_kernel, att, vel, h, d, cent)
 
 
 def with_house(cov: CoverageFrames, mask: np.ndarray) -> CoverageFrames:
@@ -188,7 +198,7 @@ def test_house_runs_are_the_masks_cells_in_order():
         assert all(c0 < c1 for _, c0, c1 in runs)
 
 
-def test_a_house_of_many_runs_a_row(jit):
+def test_a_house_of_many_runs_a_row(grid_kernel):
     # the paper's house is one run a row; the kernel's gather must hold for any shape: several
     # runs a row, runs at either edge, empty and full rows, in every row's cell order
     prm = Params()
@@ -204,7 +214,7 @@ def test_a_house_of_many_runs_a_row(jit):
     assert max(np.bincount(cov._house_runs[:, 0])) > 3
     for d in ([[10.0, 12.0], [20.0, 20.0], [4.0, 27.0]], [[15.05, 15.05]]):
         d = np.asarray(d)
-        check(cov, jit, ATT, VEL, 1, d, true_centroids(cov, ATT, VEL, 1, d))
+        check(cov, grid_kernel, ATT, VEL, 1, d, true_centroids(cov, ATT, VEL, 1, d))
 
 
 # ---------------------------------------------------------------- real frames
@@ -219,10 +229,11 @@ def frames_of(scene: Scene, duration: float) -> tuple[object, list[tuple], np.nd
     return tr, inputs, fr.cent, CoverageFrames(DensityGrid(scene.rink.outline, prm, geom), geom)
 
 
-def check_real(scene: Scene, duration: float, jit) -> None:
+def check_real(scene: Scene, duration: float, jit, ahead) -> None:
     tr, inputs, cents, cov = frames_of(scene, duration)
     for args, cent in zip(inputs, cents, strict=True):
         check(cov, jit, *args[:4], cent, args[4])
+        check(cov, ahead, *args[:4], cent, args[4])
     with_kernel = evaluate(tr, scene)
     frame_terms.USE_KERNEL = False
     try:
@@ -236,17 +247,17 @@ def check_real(scene: Scene, duration: float, jit) -> None:
         assert v.tobytes() == without.per_frame[col].tobytes(), col
 
 
-def test_real_frames_finland(jit, monkeypatch):
+def test_real_frames_finland(jit, ahead_kernel, monkeypatch):
     monkeypatch.setattr(frame_terms, "KERNEL_MIN_FRAMES", 0)
-    check_real(load_scene("finland"), 4.0, jit)
+    check_real(load_scene("finland"), 4.0, jit, ahead_kernel)
 
 
-def test_real_frames_power_play(jit, monkeypatch):
+def test_real_frames_power_play(jit, ahead_kernel, monkeypatch):
     require_real()
     from rink_sim.data.bdc import import_bdc
 
     monkeypatch.setattr(frame_terms, "KERNEL_MIN_FRAMES", 0)
-    check_real(import_bdc(REAL / LONG_PP, start=20.0, end=24.0), 4.0, jit)
+    check_real(import_bdc(REAL / LONG_PP, start=20.0, end=24.0), 4.0, jit, ahead_kernel)
 
 
 def test_short_runs_skip_numba_unless_loaded(monkeypatch):
