@@ -283,8 +283,9 @@ def _run(args: argparse.Namespace, child: DrawChild | None) -> int:
             from rink_sim.sim.simulation import frames_of
 
             # the trace's rows and the metrics in a second process while it simulates
-            if worthwhile(frames_of(scene, args.duration)):
-                proc = stack.enter_context(MetricsProcess(scene, params,
+            frames = frames_of(scene, args.duration)
+            if worthwhile(frames):
+                proc = stack.enter_context(MetricsProcess(scene, params, frames=frames,
                                                           measure=not args.no_metrics))
         with blas_threads(1) if proc is not None else contextlib.nullcontext():
             # the child measures every frame and writes the trace's rows

@@ -74,6 +74,11 @@ BATCH = 64
 """Frames handed to the child in one message: one pickle, one wake-up and one system call per
 batch rather than per frame; the child is at most this many frames behind at the end."""
 
+TAIL = 8
+"""Frames a message once fewer than :data:`BATCH` frames of a run of known length
+(``MetricsProcess(frames=...)``) are left to send: the child is then at most this many frames
+behind when the simulation ends, not a whole batch (~25 ms less of the run's tail)."""
+
 BEHIND = 2
 """Messages the child may have waiting before this process writes a batch's trace rows itself
 (:meth:`MetricsProcess._flush`)."""
@@ -166,10 +171,13 @@ class MetricsProcess:
     WORKER = "rink_sim.runs.metricworker"
     """The child's module (``python -m``)."""
 
-    def __init__(self, scene: Scene, params: Params, measure: bool = True) -> None:
+    def __init__(self, scene: Scene, params: Params, measure: bool = True,
+                 frames: int | None = None) -> None:
         self.scene = scene
         self.measure = measure
         """False: the child only writes the trace's rows (a ``--no-metrics`` run)"""
+        self.frames = frames
+        """The run's frames, when known: its last ones go :data:`TAIL` to a message"""
         # the parameters as the sidecar will hold them (JSON), which evaluate reads back
         self.params = json.loads(json.dumps(params.to_dict()))
         self.attacker_ids = tuple(scene.attacker_ids)
@@ -236,7 +244,10 @@ class MetricsProcess:
             return False
         self._batch.append((num, n))
         self._sent.append(num.frame)
-        return len(self._batch) < BATCH or self._flush()
+        size = BATCH
+        if self.frames is not None and self.frames - len(self._sent) < BATCH:
+            size = TAIL
+        return len(self._batch) < size or self._flush()
 
     def trace_writer(self, path: Path) -> TraceWriter:
         """The run's trace writer: the child writes the rows while it measures them

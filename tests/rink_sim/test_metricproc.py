@@ -432,3 +432,27 @@ def test_a_child_trace_of_no_frames_is_the_header_alone(tmp_path, caplog):
         assert mp.failed is None
     assert not caplog.records
     assert (tmp_path / "child.trace.csv").read_bytes() == (tmp_path / "here.trace.csv").read_bytes()
+
+
+def test_the_last_frames_of_a_run_go_a_few_to_a_message(monkeypatch):
+    """The child is at most TAIL frames behind when a run of known length ends, not BATCH."""
+    from types import SimpleNamespace
+
+    sizes: list[int] = []
+
+    def flush(self):
+        sizes.append(len(self._batch))
+        self._batch = []
+        return True
+
+    monkeypatch.setattr(MetricsProcess, "_flush", flush)
+    assert (metricproc.BATCH, metricproc.TAIL) == (64, 8)
+    for frames, want in ((150, [64, 23, 8, 8, 8, 8, 8, 8, 8]), (None, [64, 64])):
+        sizes.clear()
+        proc = MetricsProcess(load_scene("finland"), Params(), frames=frames)
+        for k in range(150):
+            proc.send_numbers(SimpleNamespace(frame=k), 5)
+        # 150 frames, 64 a message while 64 or more are left to send: at frame 87, 63 are left
+        # (frames 64-86 go at once), then 8 at a time; the last 6 wait for end()
+        assert sizes == want and len(proc._batch) == 150 - sum(want)
+        assert proc.sent.tolist() == list(range(150))
