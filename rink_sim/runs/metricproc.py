@@ -210,9 +210,11 @@ class MetricsProcess:
             size = len(pickle.dumps(setup, protocol=pickle.HIGHEST_PROTOCOL))
             self._feed = feed = FrameFeed(capacity=max(16 << 20, 4 * size + (64 << 10)))
             self._log = tempfile.TemporaryFile()
+            words = [w for w, on in (("measure", self.measure), ("chart", setup["chart"]))
+                     if on]  # what the child imports before its set-up comes
             self._proc = subprocess.Popen(
                 [sys.executable, "-P", "-m", self.WORKER,
-                 *(str(fd) for fd in feed.child_fds)],
+                 *(str(fd) for fd in feed.child_fds), *words],
                 pass_fds=feed.child_fds, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                 stderr=self._log, close_fds=True, process_group=0, env=_child_env())
             feed.spawned()

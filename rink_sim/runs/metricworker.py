@@ -1,4 +1,4 @@
-"""The metrics process: ``python -m rink_sim.runs.metricworker RING CTRL ACK``.
+"""The metrics process: ``python -m rink_sim.runs.metricworker RING CTRL ACK [measure] [chart]``.
 
 Started by :class:`rink_sim.runs.metricproc.MetricsProcess`, never by hand. It reads the set-up
 (the scene, the parameters as the sidecar holds them, whether to draw the matched chart, the grid
@@ -27,17 +27,41 @@ from __future__ import annotations
 import os
 import pickle
 import sys
+from collections.abc import Collection
 from typing import Any, BinaryIO
 
+PRELOAD = ("measure", "chart")
+"""The words the parent may put after the file descriptors: what the set-up will ask for, so that
+this process imports it before the set-up comes (:func:`preload`)."""
 
-def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO) -> None:
+
+def preload(words: Collection[str]) -> None:
+    """Import what the set-up will need (``"measure"``: the metrics' modules; ``"chart"``:
+    matplotlib) while the parent is still getting it ready: it loads the scene and the grid
+    kernel's path (numba, :func:`rink_sim.analysis.frame_terms.ahead_of_time`) meanwhile, which
+    this process would otherwise wait for before its own ~0.5 s of imports."""
+    if "measure" in words:
+        import controllers.density  # noqa: F401
+        import rink_sim.analysis.deviation  # noqa: F401
+        import rink_sim.analysis.frame_measures  # noqa: F401
+        import rink_sim.analysis.grid_pass  # noqa: F401
+        import rink_sim.analysis.metrics_io  # noqa: F401
+    if "chart" in words:
+        from rink_sim.analysis.charts import import_lean
+
+        import_lean()
+
+
+def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO,
+                  words: Collection[str] = ()) -> None:
     """Every metric of the frames of the feed, batch after batch as they come, then (with real
     defenders) the matched chart, each written to ``out`` as soon as it is ready; with the
-    set-up's ``measure`` False only the trace's rows."""
+    set-up's ``measure`` False only the trace's rows. ``words``: :func:`preload`'s."""
     from rink_sim import gcstart
     from rink_sim.render.feed import read_feed
     from rink_sim.runs.metricproc import TraceDone
 
+    preload(words)
     batches = read_feed(ring, ctrl, ack)
     setup: dict[str, Any] = next(batches)
     meter = Meter(setup) if setup.get("measure", True) else None
@@ -216,9 +240,12 @@ def main(argv: list[str]) -> int:
     from rink_sim.render.feed import child_status
 
     def body() -> int:
-        ring, ctrl, ack = (int(a) for a in argv)
+        ring, ctrl, ack = (int(a) for a in argv[:3])
+        words = set(argv[3:])
+        if not words <= set(PRELOAD):
+            raise ValueError(f"unknown words {sorted(words - set(PRELOAD))}; allowed {PRELOAD}")
         with os.fdopen(out, "wb") as fh:
-            evaluate_feed(ring, ctrl, ack, fh)
+            evaluate_feed(ring, ctrl, ack, fh, words)
         return 0
     return child_status(body)
 

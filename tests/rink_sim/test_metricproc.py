@@ -456,3 +456,33 @@ def test_the_last_frames_of_a_run_go_a_few_to_a_message(monkeypatch):
         # (frames 64-86 go at once), then 8 at a time; the last 6 wait for end()
         assert sizes == want and len(proc._batch) == 150 - sum(want)
         assert proc.sent.tolist() == list(range(150))
+
+
+def test_the_child_is_told_what_to_import_before_its_set_up(monkeypatch):
+    """measure / chart after the descriptors (metricworker.preload), as the set-up will ask."""
+    import subprocess
+
+    seen: list[list[str]] = []
+
+    def popen(cmd, **kwargs):
+        seen.append(cmd)
+        raise OSError("not started in this test")
+
+    monkeypatch.setattr(subprocess, "Popen", popen)
+    finland = load_scene("finland")
+    real = replace(finland, defenders_real=finland.attackers.copy(),  # any recorded tracks
+                   defender_ids=tuple(f"real{i}" for i in range(finland.attackers.shape[1])))
+    for scene, measure, words in ((finland, True, ["measure"]), (real, True, ["measure", "chart"]),
+                                  (real, False, ["chart"]), (finland, False, [])):
+        seen.clear()
+        with MetricsProcess(scene, Params(), measure=measure) as proc:
+            assert proc.failed is not None  # no child: the metrics run in this process
+        assert seen[0][2:4] == ["-m", MetricsProcess.WORKER]
+        assert all(fd.isdigit() for fd in seen[0][4:7]) and seen[0][7:] == words
+
+
+def test_the_child_refuses_words_it_does_not_know(capsys):
+    from rink_sim.runs import metricworker
+
+    assert metricworker.main(["0", "0", "0", "measure", "video"]) == 1
+    assert "unknown words ['video']; allowed ('measure', 'chart')" in capsys.readouterr().err
