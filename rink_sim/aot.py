@@ -171,7 +171,8 @@ def ensure(kernels: Kernels, spec: str) -> Path | None:
             why = f"no result after {BUILD_TIMEOUT_S:.0f} s"
         if why is not None:
             logger.warning("%s: the ahead-of-time build failed (%s); numba's JIT kernel is used "
-                           "instead, and %s says why", kernels.what, why, failed)
+                           "instead; %s says why (delete it to try again)", kernels.what, why,
+                           failed)
             _write(failed, why + "\n")
             return None
         return path

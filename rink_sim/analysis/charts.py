@@ -197,6 +197,24 @@ def _draw_line(ax: Any, s: Series, x: np.ndarray, y: np.ndarray, color: str) -> 
 CHAR_PX = 5.5
 """About how wide one character of the legend and tick labels is [px] (8.5-9 pt at DPI)."""
 
+TITLE_PT = 11
+"""A panel title's font size [pt]."""
+
+CHAR_EM = 0.62
+"""The widest a title's character is on average, in em (DejaVu Sans, the bundled font: ~0.55
+for lower case, more for digits and capitals): :func:`_wrapped` wraps before the axes' edge."""
+
+
+def _wrapped(title: str, width_in: float, size_pt: float) -> str:
+    """``title`` broken at spaces into lines that fit a panel ``width_in`` wide at ``size_pt``
+    (a long scene name otherwise ran off the figure's edge, clipped); as it is when it fits."""
+    import textwrap
+
+    chars = max(20, int(width_in * 72 / (CHAR_EM * size_pt)))
+    if len(title) <= chars:
+        return title
+    return "\n".join(textwrap.wrap(title, chars, break_long_words=False, break_on_hyphens=False))
+
 
 def _legend_columns(labels: Sequence[str], width_in: float) -> int:
     """As many legend columns as fit ``width_in`` inches (:data:`CHAR_PX` a character)."""
@@ -243,7 +261,7 @@ def _draw_panel(ax: Any, panel: Panel, colors: dict[str, str], show_legend: bool
 
         ax.set_xticks(list(panel.xticks), labels=[f"{v:g}" for v in panel.xticks])
         ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.set_title(panel.title, fontsize=11)
+    ax.set_title(_wrapped(panel.title, PANEL_SIZE_IN[0], TITLE_PT), fontsize=TITLE_PT)
     ax.set_xlabel(panel.xlabel, fontsize=9.5)
     ax.set_ylabel(panel.ylabel, fontsize=9.5)
     ax.tick_params(labelsize=8.5)

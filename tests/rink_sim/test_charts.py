@@ -156,3 +156,25 @@ def test_batch_bar_labels_drop_the_words_every_scene_starts_with() -> None:
     assert short_names(["finland", "finnish"]) == ["finland", "finnish"]
     assert short_names(["a-b", "a-b"]) == ["a-b", "a-b"]  # would be equal: kept whole
     assert short_names(["only-one"]) == ["only-one"]
+
+
+def test_a_long_panel_title_is_wrapped_inside_the_panel():
+    from rink_sim.analysis.charts import PANEL_SIZE_IN, TITLE_PT, _matplotlib, _wrapped
+
+    long = "bdc-2022-02-12-switzerland-at-roc-p3-pp3: simulated vs real defenders (p = 2)"
+    assert _wrapped("finland: simulated vs real defenders (p = 2)", *PANEL_SIZE_IN[:1],
+                    TITLE_PT) == "finland: simulated vs real defenders (p = 2)"
+    lines = _wrapped(long, PANEL_SIZE_IN[0], TITLE_PT).split("\n")
+    assert len(lines) == 2 and " ".join(lines) == long  # broken at a space, nothing lost
+    figure_cls, canvas_cls = _matplotlib()
+    for title in (long, _wrapped(long, PANEL_SIZE_IN[0], TITLE_PT)):
+        fig = figure_cls(figsize=PANEL_SIZE_IN, dpi=100, layout="constrained")
+        canvas_cls(fig)
+        ax = fig.subplots()
+        ax.set_ylabel("matched distance [m]")  # as the matched chart: the axes start right of it
+        ax.plot([0.0, 175.0], [0.0, 45.0])
+        text = ax.set_title(title, fontsize=TITLE_PT)
+        fig.canvas.draw()
+        box = text.get_window_extent()
+        fits = box.x0 >= 0 and box.x1 <= PANEL_SIZE_IN[0] * 100
+        assert fits == (title != long)  # the unwrapped title runs off the figure
