@@ -210,8 +210,9 @@ class MetricsProcess:
             size = len(pickle.dumps(setup, protocol=pickle.HIGHEST_PROTOCOL))
             self._feed = feed = FrameFeed(capacity=max(16 << 20, 4 * size + (64 << 10)))
             self._log = tempfile.TemporaryFile()
-            words = [w for w, on in (("measure", self.measure), ("chart", setup["chart"]))
-                     if on]  # what the child imports before its set-up comes
+            words = [w for w, on in (("measure", self.measure),
+                                     ("chart", self.measure and setup["chart"])) if on]
+            # what the child imports before its set-up comes (a --no-metrics run draws no chart)
             self._proc = subprocess.Popen(
                 [sys.executable, "-P", "-m", self.WORKER,
                  *(str(fd) for fd in feed.child_fds), *words],

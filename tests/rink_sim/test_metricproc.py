@@ -473,7 +473,7 @@ def test_the_child_is_told_what_to_import_before_its_set_up(monkeypatch):
     real = replace(finland, defenders_real=finland.attackers.copy(),  # any recorded tracks
                    defender_ids=tuple(f"real{i}" for i in range(finland.attackers.shape[1])))
     for scene, measure, words in ((finland, True, ["measure"]), (real, True, ["measure", "chart"]),
-                                  (real, False, ["chart"]), (finland, False, [])):
+                                  (real, False, []), (finland, False, [])):
         seen.clear()
         with MetricsProcess(scene, Params(), measure=measure) as proc:
             assert proc.failed is not None  # no child: the metrics run in this process
