@@ -19,8 +19,8 @@ feature the machine lacks kills that process and not a run. The file is renamed 
 after the check passed. Its name is keyed by the sources, numba's and llvmlite's versions,
 Python's ABI and the host CPU's name and features; it lives where numba caches the kernel
 (``NUMBA_CACHE_DIR``, or beside the module). A build that fails leaves a ``.failed`` file
-saying why, so later runs use the JIT kernel without trying again; so does a machine without
-a C compiler (pycc compiles a small C wrapper). The worker then loads the file by path with
+saying why, so later runs use the JIT kernel without trying again for a day; so does a machine
+without a C compiler (pycc compiles a small C wrapper). The worker then loads the file by path with
 :func:`load`, without numba.
 
 ``numba.pycc`` is pending deprecation (since numba 0.57, a replacement announced): should it go,
@@ -50,8 +50,13 @@ logger = logging.getLogger(__name__)
 ROOT = Path(__file__).resolve().parents[1]
 """The folder holding ``rink_sim`` and ``controllers``: first on the builder's import path."""
 
-BUILD_TIMEOUT_S = 600.0
-"""How long :func:`ensure` waits for a build before it gives up (and uses the JIT kernel)."""
+BUILD_TIMEOUT_S = 180.0
+"""How long :func:`ensure` waits for a build (~10 s as a rule) before it gives up and the run
+uses the JIT kernel."""
+
+RETRY_AFTER_S = 86400.0
+"""A failed build is tried again this long after it failed (a compiler installed meanwhile, a
+build that ran out of time on a busy machine); deleting its ``.failed`` file retries at once."""
 
 LOCK_STALE_S = 900.0
 """A build lock older than this is a builder that died: the next run builds again."""
@@ -145,8 +150,11 @@ def ensure(kernels: Kernels, spec: str) -> Path | None:
     if path.exists():
         return path
     failed = path.with_name(path.name + ".failed")
-    if failed.exists():
-        return None
+    try:
+        if time.time() - failed.stat().st_mtime < RETRY_AFTER_S:
+            return None
+    except OSError:  # none: never failed
+        pass
     lock = path.with_name(path.name + ".lock")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -171,10 +179,11 @@ def ensure(kernels: Kernels, spec: str) -> Path | None:
             why = f"no result after {BUILD_TIMEOUT_S:.0f} s"
         if why is not None:
             logger.warning("%s: the ahead-of-time build failed (%s); numba's JIT kernel is used "
-                           "instead; %s says why (delete it to try again)", kernels.what, why,
-                           failed)
+                           "instead; %s says why (a day later, or once it is deleted, the next "
+                           "run tries again)", kernels.what, why, failed)
             _write(failed, why + "\n")
             return None
+        failed.unlink(missing_ok=True)
         return path
     finally:
         lock.unlink(missing_ok=True)

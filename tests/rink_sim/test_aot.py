@@ -78,7 +78,7 @@ def test_a_missing_module_is_built_once_then_found(cache, builds, caplog):
     assert not list(cache.glob("*.lock"))
 
 
-def test_a_failed_build_says_why_and_is_not_tried_again(cache, builds, caplog):
+def test_a_failed_build_says_why_and_is_tried_again_only_a_day_later(cache, builds, caplog):
     calls, outcome = builds
     outcome.update(code=1, stderr="some detail\nCompileError: no C compiler found\n")
     assert aot.ensure(frame_jit.AHEAD, SPEC) is None
@@ -87,6 +87,11 @@ def test_a_failed_build_says_why_and_is_not_tried_again(cache, builds, caplog):
     assert "numba's JIT kernel is used instead" in caplog.text and str(failed) in caplog.text
     assert not list(cache.glob("*.so")) and not list(cache.glob("*.lock"))
     assert aot.ensure(frame_jit.AHEAD, SPEC) is None and len(calls) == 1
+    old = time.time() - aot.RETRY_AFTER_S - 10  # a day later it is tried again, and succeeds
+    os.utime(failed, (old, old))
+    outcome.update(code=0)
+    assert aot.ensure(frame_jit.AHEAD, SPEC) is not None and len(calls) == 2
+    assert not failed.exists()
 
 
 def test_a_build_under_way_elsewhere_is_not_waited_for_and_a_stale_one_is_taken_over(
