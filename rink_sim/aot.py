@@ -170,7 +170,8 @@ def ensure(kernels: Kernels, spec: str) -> Path | None:
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
         try:
-            done = subprocess.run([sys.executable, "-m", "rink_sim.aot", spec, str(path)],
+            # -P: not the current folder first on the path (ROOT is): this very rink_sim
+            done = subprocess.run([sys.executable, "-P", "-m", "rink_sim.aot", spec, str(path)],
                                   stdin=subprocess.DEVNULL, capture_output=True, text=True,
                                   timeout=BUILD_TIMEOUT_S, env=env)
             why = (None if done.returncode == 0 and path.exists() else

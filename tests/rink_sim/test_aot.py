@@ -72,7 +72,7 @@ def test_a_missing_module_is_built_once_then_found(cache, builds, caplog):
     calls, _ = builds
     path = aot.ensure(frame_jit.AHEAD, SPEC)
     assert path is not None and path.read_bytes() == b"module"
-    assert calls == [[sys.executable, "-m", "rink_sim.aot", SPEC, str(path)]]
+    assert calls == [[sys.executable, "-P", "-m", "rink_sim.aot", SPEC, str(path)]]
     assert "compiling the metrics' grid kernel ahead of time" in caplog.text
     assert aot.ensure(frame_jit.AHEAD, SPEC) == path and len(calls) == 1  # no second build
     assert not list(cache.glob("*.lock"))
