@@ -35,6 +35,7 @@ import importlib.machinery
 import importlib.util
 import logging
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -84,10 +85,12 @@ def _host_cpu() -> str:
 
 
 def key(kernels: Kernels) -> str:
-    """16 hex digits of the sources (this module's and the kernels'), numba's and llvmlite's
-    versions, Python's ABI and the host CPU (needs numba)."""
+    """16 hex digits of the sources (this module's and the kernels'), numba's, llvmlite's and
+    numpy's versions (the module's C wrapper is built against numpy's ABI), Python's ABI and
+    installation, and the host CPU (needs numba)."""
     import llvmlite
     import numba
+    import numpy
 
     h = hashlib.sha256()
     for mod in (__name__, *kernels.sources):  # this builder's code, then the kernels'
@@ -96,8 +99,8 @@ def key(kernels: Kernels) -> str:
         if spec is None or spec.origin is None:
             raise ImportError(f"no source for {mod}")
         h.update(mod.encode() + b"\0" + Path(spec.origin).read_bytes() + b"\0")
-    h.update(f"{numba.__version__} {llvmlite.__version__} {sys.version} "
-             f"{sysconfig.get_config_var('EXT_SUFFIX')} {_host_cpu()}".encode())
+    h.update(f"{numba.__version__} {llvmlite.__version__} {numpy.__version__} {sys.version} "
+             f"{sys.prefix} {sysconfig.get_config_var('EXT_SUFFIX')} {_host_cpu()}".encode())
     return h.hexdigest()[:16]
 
 
@@ -138,13 +141,19 @@ def module_path(kernels: Kernels) -> Path | None:
 def ensure(kernels: Kernels, spec: str) -> Path | None:
     """The module's path, built first when it is missing (a warning says so); None when it
     cannot be had: no numba JIT, a build that failed now or before (its ``.failed`` file says
-    why), or another process building it right now. ``spec`` is ``"module:attribute"`` naming
-    ``kernels``, for the builder process."""
+    why), another process building it right now, or any error on the way (an unreadable
+    source or folder, a builder that cannot start): the caller then uses the JIT kernel.
+    ``spec`` is ``"module:attribute"`` naming ``kernels``, for the builder process. Only an
+    interrupt (Ctrl-C) passes through."""
     try:
-        path = module_path(kernels)
-    except Exception as e:  # an unreadable source, a broken numba: the JIT kernel then
+        return _ensure(kernels, spec)
+    except Exception as e:
         logger.debug("no ahead-of-time %s: %s", kernels.name, e)
         return None
+
+
+def _ensure(kernels: Kernels, spec: str) -> Path | None:
+    path = module_path(kernels)
     if path is None:
         return None
     if path.exists():
@@ -160,11 +169,14 @@ def ensure(kernels: Kernels, spec: str) -> Path | None:
         path.parent.mkdir(parents=True, exist_ok=True)
         if lock.exists() and time.time() - lock.stat().st_mtime > LOCK_STALE_S:
             lock.unlink(missing_ok=True)
-        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        os.close(os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
     except OSError:  # another process builds it (or the folder is read-only): the JIT now
         return None
-    os.close(fd)
     try:
+        if path.exists():  # built by another process meanwhile
+            return path
+        for work in path.parent.glob(f".{module_name(kernels, key(kernels))}-*"):
+            shutil.rmtree(work, ignore_errors=True)  # a builder killed mid-build left it
         logger.warning("compiling %s ahead of time with numba: once per installation, ~10 s; "
                        "later runs' worker processes start without numba", kernels.what)
         env = dict(os.environ)
@@ -173,7 +185,7 @@ def ensure(kernels: Kernels, spec: str) -> Path | None:
             # -P: not the current folder first on the path (ROOT is): this very rink_sim
             done = subprocess.run([sys.executable, "-P", "-m", "rink_sim.aot", spec, str(path)],
                                   stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                                  timeout=BUILD_TIMEOUT_S, env=env)
+                                  errors="replace", timeout=BUILD_TIMEOUT_S, env=env)
             why = (None if done.returncode == 0 and path.exists() else
                    f"exit status {done.returncode}: {_last_line(done.stderr)}")
         except subprocess.TimeoutExpired:
@@ -204,10 +216,15 @@ def _write(path: Path, text: str) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def _stem(path: Path) -> str:
+    """An extension module's name: its file's name up to the first dot."""
+    return path.name.split(".", 1)[0]
+
+
 def load(path: str | os.PathLike[str]) -> ModuleType:
     """Import the extension module at ``path`` (without numba). Raises ImportError."""
     path = Path(path)
-    name = path.name.split(".", 1)[0]
+    name = _stem(path)
     loader = importlib.machinery.ExtensionFileLoader(name, str(path))
     spec = importlib.util.spec_from_file_location(name, path, loader=loader)
     if spec is None:
@@ -220,7 +237,6 @@ def load(path: str | os.PathLike[str]) -> ModuleType:
 def build(kernels: Kernels, path: Path) -> None:
     """Compile ``kernels`` into ``path``, check the result (in this process) and only then
     rename it into place. Raises on any failure, leaving nothing at ``path``."""
-    import shutil
     import tempfile
     import warnings
 
@@ -228,7 +244,7 @@ def build(kernels: Kernels, path: Path) -> None:
         warnings.simplefilter("ignore")
         from numba.pycc import CC
 
-    name = path.name.split(".", 1)[0]
+    name = _stem(path)
     work = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=path.parent))
     try:
         cc = CC(name)

@@ -151,9 +151,10 @@ def import_lean() -> None:
     """Import matplotlib (:func:`_matplotlib`) without the ~0.2 s of CPU it spends writing the
     ``set`` method's signature and docstring of each of its ~100 artist classes as it defines
     them (``Artist.__init_subclass__``): for ``help()`` and IDEs only, nothing drawn depends on
-    them (``set`` itself stays ``Artist.set``, and the tests compare the charts' bytes). Only for
-    a process of ours that draws and nothing else, the metrics process
-    (:mod:`rink_sim.runs.metricworker`); a matplotlib without that hook imports as usual."""
+    them (every class's ``set`` still calls ``Artist.set``; the tests compare the charts' bytes
+    and call ``set``). Only for a process of ours that draws and nothing else, the metrics
+    process (:mod:`rink_sim.runs.metricworker`); a matplotlib without that hook imports as
+    usual, and the hook is restored afterwards."""
     import matplotlib.artist
 
     artist = matplotlib.artist.Artist

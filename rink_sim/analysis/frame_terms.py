@@ -121,8 +121,8 @@ class CoverageFrames:
         self._house_runs = house_runs(house.reshape(lay.shape))
         self._hbuf = np.empty(len(self.house_idx))
         self._sbuf = np.empty(len(self.house_idx))
-        self.xs = np.asarray(lay.xs, float)
-        self.ys = np.asarray(lay.ys, float)
+        self.xs = np.ascontiguousarray(lay.xs, dtype=float)
+        self.ys = np.ascontiguousarray(lay.ys, dtype=float)
         shape = lay.shape
         self._phi = grid.empty()
         self._mass = np.empty(shape)  # row-major float64

@@ -186,10 +186,10 @@ def _ahead(path: str | None) -> Any:
     None (none given, or it does not load: numba's kernel then, the same numbers)."""
     if path is None:
         return None
-    from rink_sim import aot
+    from rink_sim.analysis import frame_aot
 
     try:
-        return aot.load(path)
+        return frame_aot.load(path)
     except (ImportError, OSError) as e:
         print(f"the grid kernel compiled ahead of time does not load ({e}); numba's instead",
               file=sys.stderr)

@@ -33,7 +33,7 @@ def ahead_kernel():
     """The grid kernel compiled ahead of time (rink_sim.aot), loaded as the metrics process
     loads it: built once into numba's cache folder (the suite's, under .venv) when missing."""
     from controllers import safety_jit
-    from rink_sim import aot
+    from rink_sim.analysis import frame_aot
     from rink_sim.analysis.frame_terms import ahead_of_time
 
     if not safety_jit.ENABLED:
@@ -42,4 +42,15 @@ def ahead_kernel():
         pytest.skip("no C compiler: the metrics process uses numba's JIT kernel instead")
     path = ahead_of_time()
     assert path is not None, "the ahead-of-time build failed: see its .failed file"
-    return aot.load(path)
+    return frame_aot.load(path)
+
+
+@pytest.fixture(scope="session")
+def ahead_or_none(request):
+    """:func:`ahead_kernel`, or None where there is none to build (no numba's JIT, no C
+    compiler): the tests that compare it too still check numba's kernel there."""
+    from controllers import safety_jit
+
+    if not (safety_jit.ENABLED and has_c_compiler()):
+        return None
+    return request.getfixturevalue("ahead_kernel")

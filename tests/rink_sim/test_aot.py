@@ -167,7 +167,7 @@ def probe(setup: dict) -> tuple[dict, str]:
 
 def test_the_metrics_process_sets_up_without_numba_given_the_module(ahead_kernel):
     got, _ = probe(meter_setup(ahead_kernel.__file__))
-    assert got == {"kernel": "module", "name": ahead_kernel.__name__, "numba": False,
+    assert got == {"kernel": "Checked", "name": ahead_kernel.__name__, "numba": False,
                    "scipy": False}
 
 
@@ -199,36 +199,6 @@ def test_no_scipy_blocks_scipy_inside_the_block_only():
     assert done.stdout.split("\n")[:2] == ["blocked scipy", "then scipy.linalg"]
 
 
-LEAN_PROBE = r"""
-import hashlib, sys
-import numpy as np
-from rink_sim.analysis import charts
-from rink_sim.analysis.metrics_io import matched_panel
-getattr(charts, sys.argv[1])()
-import matplotlib.artist, matplotlib.lines
-t = np.arange(900) / 30.0
-out = charts.render_chart(matched_panel(t, 2 + np.sin(t / 3), "x", 1.0))
-line = matplotlib.lines.Line2D([0, 1], [0, 1])
-line.set(color="red", linewidth=3.0)
-hook = matplotlib.artist.Artist.__dict__["_update_set_signature_and_docstring"]
-print(hashlib.sha256(out["png"]).hexdigest(), hashlib.sha256(out["svg"]).hexdigest(),
-      line.get_color(), line.get_linewidth(), type(hook).__name__,
-      hook.__func__.__module__)
-"""
-
-
-def test_the_lean_import_draws_the_same_bytes_and_restores_matplotlib():
-    def run(how: str) -> list[str]:
-        done = subprocess.run([sys.executable, "-P", "-c", LEAN_PROBE, how],
-                              capture_output=True, text=True, check=True,
-                              env=dict(os.environ, PYTHONPATH=str(ROOT)))
-        return done.stdout.split()
-
-    lean, plain = run("import_lean"), run("_matplotlib")
-    assert lean == plain
-    assert lean[2:] == ["red", "3.0", "classmethod", "matplotlib.artist"]
-
-
 def test_grid_terms_of_the_module_on_the_run_grid(ahead_kernel, cover):
     # the arrays a run passes (CoverageFrames.grid_terms): the module takes them as they are
     d = np.array([[10.0, 12.0], [20.0, 20.0], [4.0, 27.0]])
@@ -237,3 +207,63 @@ def test_grid_terms_of_the_module_on_the_run_grid(ahead_kernel, cover):
     cent = d + 0.25
     assert (cover.grid_terms(att, vel, 0, d, None, cent, jit=ahead_kernel)
             == cover.grid_terms(att, vel, 0, d, None, cent, jit=None))
+
+
+def test_the_module_refuses_arguments_of_another_type(ahead_kernel, cover):
+    # pycc's function checks only the item size: float64 phi crashed it, Fortran-order phi gave
+    # another J; the wrapper names the argument instead
+    d = np.array([[10.0, 12.0], [20.0, 20.0]])
+    phi_t = np.ascontiguousarray(np.random.default_rng(1).random((cover.xs.size, cover.ys.size),
+                                                                 dtype=np.float32))
+    args = [phi_t, cover.xs, cover.ys, cover.area, d, cover._house_runs, 4.0, d + 0.5,
+            cover._scratch, cover._hbuf, cover._sbuf]
+    assert ahead_kernel.grid_terms(*args) == frame_jit.grid_terms(*args)
+    for k, bad in ((0, phi_t.astype(np.float64)), (0, np.asfortranarray(phi_t)),
+                   (5, cover._house_runs.astype(np.float64)), (4, d.ravel())):
+        wrong = list(args)
+        wrong[k] = bad
+        with pytest.raises(TypeError, match=f"argument {k} is"):
+            ahead_kernel.grid_terms(*wrong)
+    with pytest.raises(TypeError, match="10 arguments; allowed 11"):
+        ahead_kernel.grid_terms(*args[:-1])
+
+
+def test_ensure_gives_none_rather_than_an_error(cache, monkeypatch, caplog):
+    def broken(*args, **kwargs):
+        raise OSError("cannot start a process")
+
+    monkeypatch.setattr(aot.subprocess, "run", broken)
+    assert aot.ensure(frame_jit.AHEAD, SPEC) is None
+    assert not list(cache.glob("*.lock"))
+    monkeypatch.setattr(aot, "module_path", lambda kernels: 1 / 0)
+    assert aot.ensure(frame_jit.AHEAD, SPEC) is None
+
+
+def test_a_killed_builds_folder_is_removed_and_a_finished_build_not_redone(cache, builds):
+    calls, _ = builds
+    path = aot.module_path(frame_jit.AHEAD)
+    assert path is not None
+    cache.mkdir(parents=True)
+    left = cache / f".{path.name.split('.')[0]}-abc123"  # what a builder killed mid-build leaves
+    left.mkdir()
+    (left / "part.o").write_bytes(b"x")
+    other = cache / ".rink_sim_frame_0000000000000000-abc123"  # another key's: not ours
+    other.mkdir()
+    assert aot.ensure(frame_jit.AHEAD, SPEC) == path and len(calls) == 1
+    assert not left.exists() and other.exists()
+    # a build that finished while this process waited for the lock is not built again
+    path.unlink()
+    real_open = os.open
+
+    def open_then_built(name, *args, **kwargs):
+        fd = real_open(name, *args, **kwargs)
+        if str(name).endswith(".lock"):
+            path.write_bytes(b"module")  # the other process renamed its build into place
+        return fd
+
+    monkeypatch = pytest.MonkeyPatch()
+    monkeypatch.setattr(aot.os, "open", open_then_built)
+    try:
+        assert aot.ensure(frame_jit.AHEAD, SPEC) == path and len(calls) == 1
+    finally:
+        monkeypatch.undo()

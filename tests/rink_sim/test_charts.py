@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +14,8 @@ from PIL import Image
 
 from rink_sim.analysis.charts import DPI, PANEL_SIZE_IN, Panel, Series, chart_paths, save_chart
 from rink_sim.errors import ConfigError, OutputError
+
+ROOT = Path(__file__).resolve().parents[2]
 
 RED, GREEN = "#ff0000", "#00c800"
 
@@ -178,3 +182,39 @@ def test_a_long_panel_title_is_wrapped_inside_the_panel():
         box = text.get_window_extent()
         fits = box.x0 >= 0 and box.x1 <= PANEL_SIZE_IN[0] * 100
         assert fits == (title != long)  # the unwrapped title runs off the figure
+
+
+LEAN_PROBE = r"""
+import hashlib, sys
+import numpy as np
+from rink_sim.analysis import charts
+from rink_sim.analysis.metrics_io import matched_panel
+getattr(charts, sys.argv[1])()
+import matplotlib.artist, matplotlib.lines
+t = np.arange(900) / 30.0
+out = charts.render_chart(matched_panel(t, 2 + np.sin(t / 3), "x", 1.0))
+line = matplotlib.lines.Line2D([0, 1], [0, 1])
+line.set(color="red", linewidth=3.0)
+hook = matplotlib.artist.Artist.__dict__["_update_set_signature_and_docstring"]
+import inspect
+keywords = sum(p.kind is p.KEYWORD_ONLY for p in inspect.signature(matplotlib.lines.Line2D.set)
+               .parameters.values())
+print(hashlib.sha256(out["png"]).hexdigest(), hashlib.sha256(out["svg"]).hexdigest(),
+      line.get_color(), line.get_linewidth(), type(hook).__name__,
+      hook.__func__.__module__, "keywords" if keywords else "none")
+"""
+
+
+def test_the_lean_import_draws_the_same_bytes_and_restores_matplotlib():
+    """charts.import_lean skips matplotlib's set() signatures (it did: Line2D.set has no
+    keyword parameters then) and draws the very bytes of a plain import."""
+    def run(how: str) -> list[str]:
+        done = subprocess.run([sys.executable, "-P", "-c", LEAN_PROBE, how],
+                              capture_output=True, text=True, check=True,
+                              env=dict(os.environ, PYTHONPATH=str(ROOT)))
+        return done.stdout.split()
+
+    lean, plain = run("import_lean"), run("_matplotlib")
+    assert lean[:-1] == plain[:-1]  # the same PNG and SVG bytes, set() works, the hook is back
+    assert lean[2:-1] == ["red", "3.0", "classmethod", "matplotlib.artist"]
+    assert (lean[-1], plain[-1]) == ("none", "keywords")  # the lean import did skip them

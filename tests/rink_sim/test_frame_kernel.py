@@ -166,7 +166,7 @@ def test_empty_house_gives_nan(grid_kernel):
 @given(st.lists(st.tuples(st.floats(-3, 33), st.floats(-3, 33)), min_size=1, max_size=8),
        st.lists(st.tuples(st.floats(0, 30), st.floats(0, 30)), min_size=0, max_size=6),
        st.integers(-1, 5), st.booleans())
-def test_grid_terms_hypothesis(cover, ahead_kernel, d, att, holder, snap):
+def test_grid_terms_hypothesis(cover, ahead_or_none, d, att, holder, snap):
     d = np.array(d, float)
     if snap:  # on cell centres: ties between defenders become likely
         d = np.round(d * 2) / 2 + 0.05
@@ -175,7 +175,8 @@ def test_grid_terms_hypothesis(cover, ahead_kernel, d, att, holder, snap):
     vel = np.zeros_like(att)
     cent = true_centroids(cover, att, vel, h, d)
     check(cover, jit_module(), att, vel, h, d, cent)
-    check(cover, ahead_kernel, att, vel, h, d, cent)
+    if ahead_or_none is not None:
+        check(cover, ahead_or_none, att, vel, h, d, cent)
 
 
 def with_house(cov: CoverageFrames, mask: np.ndarray) -> CoverageFrames:
@@ -229,11 +230,12 @@ def frames_of(scene: Scene, duration: float) -> tuple[object, list[tuple], np.nd
     return tr, inputs, fr.cent, CoverageFrames(DensityGrid(scene.rink.outline, prm, geom), geom)
 
 
-def check_real(scene: Scene, duration: float, jit, ahead) -> None:
+def check_real(scene: Scene, duration: float, jit, ahead=None) -> None:
     tr, inputs, cents, cov = frames_of(scene, duration)
     for args, cent in zip(inputs, cents, strict=True):
         check(cov, jit, *args[:4], cent, args[4])
-        check(cov, ahead, *args[:4], cent, args[4])
+        if ahead is not None:
+            check(cov, ahead, *args[:4], cent, args[4])
     with_kernel = evaluate(tr, scene)
     frame_terms.USE_KERNEL = False
     try:
@@ -247,17 +249,17 @@ def check_real(scene: Scene, duration: float, jit, ahead) -> None:
         assert v.tobytes() == without.per_frame[col].tobytes(), col
 
 
-def test_real_frames_finland(jit, ahead_kernel, monkeypatch):
+def test_real_frames_finland(jit, ahead_or_none, monkeypatch):
     monkeypatch.setattr(frame_terms, "KERNEL_MIN_FRAMES", 0)
-    check_real(load_scene("finland"), 4.0, jit, ahead_kernel)
+    check_real(load_scene("finland"), 4.0, jit, ahead_or_none)
 
 
-def test_real_frames_power_play(jit, ahead_kernel, monkeypatch):
+def test_real_frames_power_play(jit, ahead_or_none, monkeypatch):
     require_real()
     from rink_sim.data.bdc import import_bdc
 
     monkeypatch.setattr(frame_terms, "KERNEL_MIN_FRAMES", 0)
-    check_real(import_bdc(REAL / LONG_PP, start=20.0, end=24.0), 4.0, jit, ahead_kernel)
+    check_real(import_bdc(REAL / LONG_PP, start=20.0, end=24.0), 4.0, jit, ahead_or_none)
 
 
 def test_short_runs_skip_numba_unless_loaded(monkeypatch):
