@@ -46,10 +46,9 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-logger = logging.getLogger(__name__)
+from rink_sim.childenv import child_env
 
-ROOT = Path(__file__).resolve().parents[1]
-"""The folder holding ``rink_sim`` and ``controllers``: first on the builder's import path."""
+logger = logging.getLogger(__name__)
 
 BUILD_TIMEOUT_S = 180.0
 """How long :func:`ensure` waits for a build (~10 s as a rule) before it gives up and the run
@@ -179,13 +178,12 @@ def _ensure(kernels: Kernels, spec: str) -> Path | None:
             shutil.rmtree(work, ignore_errors=True)  # a builder killed mid-build left it
         logger.warning("compiling %s ahead of time with numba: once per installation, ~10 s; "
                        "later runs' worker processes start without numba", kernels.what)
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
         try:
-            # -P: not the current folder first on the path (ROOT is): this very rink_sim
+            # -P and child_env: this very rink_sim, whatever folder the run started in
             done = subprocess.run([sys.executable, "-P", "-m", "rink_sim.aot", spec, str(path)],
                                   stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                                  errors="replace", timeout=BUILD_TIMEOUT_S, env=env)
+                                  errors="replace", timeout=BUILD_TIMEOUT_S,
+                                  env=child_env(one_blas_thread=False))
             why = (None if done.returncode == 0 and path.exists() else
                    f"exit status {done.returncode}: {_last_line(done.stderr)}")
         except subprocess.TimeoutExpired:

@@ -20,28 +20,15 @@ import subprocess
 import sys
 import tempfile
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
+from rink_sim.childenv import child_env
 from rink_sim.render.feed import FrameFeed, stop_child
-
-ROOT = Path(__file__).resolve().parents[2]
-"""The folder holding ``rink_sim`` and ``controllers``: first on the child's import path."""
 
 
 def supported() -> bool:
     """Can this platform run the drawing process (POSIX file descriptors passed at spawn)?"""
     return os.name == "posix" and hasattr(os, "set_blocking")
-
-
-def child_env() -> dict[str, str]:
-    """The drawing process's environment: this ``rink_sim`` first on its path, one BLAS thread
-    (it calls none)."""
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        env.setdefault(var, "1")  # the drawing uses no BLAS: no idle thread pool
-    return env
 
 
 def spawn(feed: FrameFeed, video_fd: int, log: Any) -> subprocess.Popen[bytes]:
@@ -50,8 +37,8 @@ def spawn(feed: FrameFeed, video_fd: int, log: Any) -> subprocess.Popen[bytes]:
     ends. Raises OSError when it cannot start."""
     fds = (*feed.child_fds, video_fd)
     proc = subprocess.Popen(
-        # -P: the current folder is not put first on the path; ROOT is (child_env), so the
-        # child runs this very rink_sim whatever folder the run started in
+        # -P and child_env: this very rink_sim, whatever folder the run started in
+        # (rink_sim.childenv); one BLAS thread, as the drawing calls none
         [sys.executable, "-P", "-m", "rink_sim.render.drawworker", *(str(fd) for fd in fds)],
         pass_fds=fds, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log,
         close_fds=True, process_group=0, env=child_env())

@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from controllers.params import Params
+from rink_sim.childenv import child_env
 from rink_sim.runs.metricanswer import (  # noqa: F401  (the answers, re-exported)
     MatchedChart,
     Precomputed,
@@ -59,10 +60,6 @@ from rink_sim.sim.trace import TraceWriter
 from rink_sim.sim.trace_rows import FrameNumbers, frame_numbers, rows_text
 
 logger = logging.getLogger(__name__)
-
-ROOT = Path(__file__).resolve().parents[2]
-"""The folder holding ``rink_sim`` and ``controllers``: first on the child's import path."""
-
 
 MIN_FRAMES = 1200
 """Runs of fewer frames evaluate in this process: the child needs ~1 s to start (Python, numpy,
@@ -95,14 +92,6 @@ def worthwhile(frames: int) -> bool:
     (:data:`MIN_FRAMES`)?"""
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return supported() and (cpus or 1) >= 2 and frames >= MIN_FRAMES
-
-
-def _child_env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        env.setdefault(var, "1")  # one core for the child: the simulation has the other
-    return env
 
 
 @contextlib.contextmanager
@@ -217,7 +206,8 @@ class MetricsProcess:
                 [sys.executable, "-P", "-m", self.WORKER,
                  *(str(fd) for fd in feed.child_fds), *words],
                 pass_fds=feed.child_fds, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                stderr=self._log, close_fds=True, process_group=0, env=_child_env())
+                stderr=self._log, close_fds=True, process_group=0,
+                env=child_env())  # one BLAS thread: the simulation has the other core
             feed.spawned()
             if self.measure:  # while the child starts: its grid kernel, compiled ahead of time
                 from rink_sim.analysis.frame_terms import ahead_of_time

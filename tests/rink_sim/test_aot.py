@@ -127,10 +127,11 @@ def test_a_build_that_differs_from_the_jit_is_refused(tmp_path, ahead_kernel):
 
 
 def test_the_builder_process_reports_a_bad_spec_in_one_line():
-    done = subprocess.run([sys.executable, "-m", "rink_sim.aot", "rink_sim.aot:ROOT", "/x.so"],
+    spec = "rink_sim.aot:BUILD_TIMEOUT_S"  # a float, not a Kernels
+    done = subprocess.run([sys.executable, "-m", "rink_sim.aot", spec, "/x.so"],
                           capture_output=True, text=True, cwd=ROOT, check=False)
     assert done.returncode == 1
-    assert done.stderr.strip() == "TypeError: rink_sim.aot:ROOT is not a rink_sim.aot.Kernels"
+    assert done.stderr.strip() == f"TypeError: {spec} is not a rink_sim.aot.Kernels"
 
 
 def test_load_refuses_a_file_that_is_not_a_module(tmp_path):

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from controllers.params import Params
+from rink_sim import childenv
 from rink_sim.errors import OutputError
 from rink_sim.render import drawproc, drawspawn
 from rink_sim.render.drawproc import DrawProcess
@@ -302,7 +303,7 @@ def test_a_headless_run_imports_no_drawing_code(tmp_path):
             "print(sorted(m for m in sys.modules if m.startswith(('rink_sim.render', 'PIL'))\n"
             "             and m not in ('rink_sim.render', 'rink_sim.render.feed')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, env=dict(os.environ, PYTHONPATH=str(drawspawn.ROOT)),
+                         check=True, env=dict(os.environ, PYTHONPATH=str(childenv.ROOT)),
                          cwd=tmp_path).stdout
     assert out.strip().splitlines()[-1] == "[]"
 

@@ -29,7 +29,7 @@ import rink_sim
 ROOT = Path(rink_sim.__file__).resolve().parent
 CORE = {"rink_sim._version", "rink_sim.errors", "rink_sim.atomic", "rink_sim.progress",
         "rink_sim.guards", "rink_sim.interrupts", "rink_sim.gcstart", "rink_sim.aot",
-        "rink_sim.numbastart"}
+        "rink_sim.numbastart", "rink_sim.childenv"}
 LAYERS: dict[str, int] = {
     "core": 0,
     "rink_sim.sim": 1, "rink_sim.dist": 1,
