@@ -481,8 +481,15 @@ def test_the_child_is_told_what_to_import_before_its_set_up(monkeypatch):
         assert all(fd.isdigit() for fd in seen[0][4:7]) and seen[0][7:] == words
 
 
-def test_the_child_refuses_words_it_does_not_know(capsys):
-    from rink_sim.runs import metricworker
+def test_the_child_refuses_words_it_does_not_know():
+    # in a process of its own: the worker's main ignores SIGINT and takes over stdout
+    import subprocess
+    import sys
 
-    assert metricworker.main(["0", "0", "0", "measure", "video"]) == 1
-    assert "unknown words ['video']; allowed ('measure', 'chart')" in capsys.readouterr().err
+    from rink_sim.childenv import child_env
+
+    done = subprocess.run([sys.executable, "-P", "-m", MetricsProcess.WORKER, "0", "0", "0",
+                           "measure", "video"], capture_output=True, text=True, check=False,
+                          env=child_env(), stdin=subprocess.DEVNULL)
+    assert done.returncode == 1
+    assert "unknown words ['video']; allowed ('measure', 'chart')" in done.stderr
