@@ -194,13 +194,13 @@ class MetricsProcess:
         from rink_sim.render.feed import FrameFeed
 
         try:
-            setup = {"scene": self.scene, "params": self.params,
-                     "chart": self.scene.defenders_real is not None, "measure": self.measure}
-            size = len(pickle.dumps(setup, protocol=pickle.HIGHEST_PROTOCOL))
-            self._feed = feed = FrameFeed(capacity=max(16 << 20, 4 * size + (64 << 10)))
+            chart = self.scene.defenders_real is not None
+            setup = pickle.dumps({"scene": self.scene, "params": self.params, "chart": chart,
+                                  "measure": self.measure}, protocol=pickle.HIGHEST_PROTOCOL)
+            self._feed = feed = FrameFeed(capacity=max(16 << 20, 4 * len(setup)))
             self._log = tempfile.TemporaryFile()
             words = [w for w, on in (("measure", self.measure),
-                                     ("chart", self.measure and setup["chart"])) if on]
+                                     ("chart", self.measure and chart)) if on]
             # what the child imports before its set-up comes (a --no-metrics run draws no chart)
             self._proc = subprocess.Popen(
                 [sys.executable, "-P", "-m", self.WORKER,
@@ -209,11 +209,11 @@ class MetricsProcess:
                 stderr=self._log, close_fds=True, process_group=0,
                 env=child_env())  # one BLAS thread: the simulation has the other core
             feed.spawned()
-            if self.measure:  # while the child starts: its grid kernel, compiled ahead of time
-                from rink_sim.analysis.frame_terms import ahead_of_time
+            feed.send(setup)
+            if self.measure:  # while the child reads the scene: its grid kernel, compiled ahead
+                from rink_sim.analysis.frame_terms import ahead_of_time  # of time
 
-                setup["kernel"] = ahead_of_time()
-            feed.send(pickle.dumps(setup, protocol=pickle.HIGHEST_PROTOCOL))
+                feed.send_object(("kernel", ahead_of_time()))
         except Exception as e:  # no child: the metrics run here after the run
             self._fail(f"cannot start the metrics process: {e}")
         except BaseException:

@@ -1,9 +1,10 @@
 """The metrics process: ``python -m rink_sim.runs.metricworker RING CTRL ACK [measure] [chart]``.
 
 Started by :class:`rink_sim.runs.metricproc.MetricsProcess`, never by hand. It reads the set-up
-(the scene, the parameters as the sidecar holds them, whether to draw the matched chart, the grid
-kernel compiled ahead of time when the parent has it) and then one batch of frames after another
-from the feed (:func:`rink_sim.render.feed.read_feed`): it adds each frame to a
+(the scene, the parameters as the sidecar holds them, whether to draw the matched chart), when it
+measures a ``("kernel", path)`` message (the grid kernel compiled ahead of time, None when the
+parent has none), and then one batch of frames after another from the feed
+(:func:`rink_sim.render.feed.read_feed`): it adds each frame to a
 :class:`~rink_sim.analysis.grid_pass.GridPass` (the kernel: the module compiled ahead of time,
 loaded without numba (:mod:`rink_sim.aot`); without it numba's, loaded without scipy
 (:mod:`rink_sim.numbastart`); numpy's two passes without numba), measures the batch's grid-free
@@ -37,9 +38,9 @@ this process imports it before the set-up comes (:func:`preload`)."""
 
 def preload(words: Collection[str]) -> None:
     """Import what the set-up will need (``"measure"``: the metrics' modules; ``"chart"``:
-    matplotlib) while the parent is still getting it ready: it loads the scene and the grid
-    kernel's path (numba, :func:`rink_sim.analysis.frame_terms.ahead_of_time`) meanwhile, which
-    this process would otherwise wait for before its own ~0.5 s of imports."""
+    matplotlib) before reading it: the parent meanwhile finds the grid kernel's path (numba,
+    :func:`rink_sim.analysis.frame_terms.ahead_of_time`) and builds the defence, which this
+    process would otherwise wait for, idle, before its own ~0.5 s of imports."""
     if "measure" in words:
         import controllers.density  # noqa: F401
         import rink_sim.analysis.deviation  # noqa: F401
@@ -64,7 +65,10 @@ def evaluate_feed(ring: int, ctrl: int, ack: int, out: BinaryIO,
     preload(words)
     batches = read_feed(ring, ctrl, ack)
     setup: dict[str, Any] = next(batches)
-    meter = Meter(setup) if setup.get("measure", True) else None
+    meter = None
+    if setup.get("measure", True):
+        _, setup["kernel"] = next(batches)  # ("kernel", its path compiled ahead of time or None)
+        meter = Meter(setup)
     gcstart.resume()  # set up: collect what the frames allocate (rink_sim.gcstart)
     trace: TraceRows | None = None
     ids = tuple(setup["scene"].attacker_ids)
