@@ -174,7 +174,7 @@ def _ensure(kernels: Kernels, spec: str) -> Path | None:
     try:
         if path.exists():  # built by another process meanwhile
             return path
-        for work in path.parent.glob(f".{module_name(kernels, key(kernels))}-*"):
+        for work in path.parent.glob(f".{_stem(path)}-*"):
             shutil.rmtree(work, ignore_errors=True)  # a builder killed mid-build left it
         logger.warning("compiling %s ahead of time with numba: once per installation, ~10 s; "
                        "later runs' worker processes start without numba", kernels.what)
