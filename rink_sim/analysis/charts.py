@@ -160,13 +160,14 @@ def import_lean() -> None:
     artist = matplotlib.artist.Artist
     hook = "_update_set_signature_and_docstring"
     had = artist.__dict__.get(hook)
-    if "matplotlib.figure" not in sys.modules and isinstance(had, classmethod):
-        setattr(artist, hook, classmethod(lambda cls: None))
-        try:
-            _matplotlib()
-        finally:
-            setattr(artist, hook, had)
-    _matplotlib()
+    if "matplotlib.figure" in sys.modules or not isinstance(had, classmethod):
+        _matplotlib()  # imported already, or another matplotlib: as usual
+        return
+    setattr(artist, hook, classmethod(lambda cls: None))
+    try:
+        _matplotlib()
+    finally:
+        setattr(artist, hook, had)
 
 
 def _matplotlib() -> Any:
