@@ -86,7 +86,7 @@ class Mp4Writer:
             raise
 
     def _configure(self, path: str | os.PathLike[str], fps: float, size: tuple[int, int],
-               crf: int, preset: str) -> None:
+                   crf: int, preset: str) -> None:
         self.path = check_output_path(path, "video")
         where = f"video {str(self.path)!r}"
         if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
