@@ -239,16 +239,15 @@ def cached() -> bool:
 
 
 def _exports() -> list[tuple[str, Any, Any]]:
-    from numba import types
+    """:func:`grid_terms` with the signature the metrics process checks its arguments against
+    (:data:`rink_sim.analysis.frame_aot.GRID_TERMS_ARGS`: one table for both)."""
+    from numba import from_dtype, types
 
-    def arr(dtype: Any, ndim: int) -> Any:
-        return types.Array(dtype, ndim, "C")
+    from rink_sim.analysis.frame_aot import GRID_TERMS_ARGS
 
-    f8 = types.float64
-    signature = types.UniTuple(f8, 4)(
-        arr(types.float32, 2), arr(f8, 1), arr(f8, 1), f8, arr(f8, 2), arr(types.int64, 2), f8,
-        arr(f8, 2), arr(f8, 1), arr(f8, 1), arr(f8, 1))
-    return [("grid_terms", grid_terms, signature)]
+    args = [types.float64 if a is None else types.Array(from_dtype(np.dtype(a[0])), a[1], "C")
+            for a in GRID_TERMS_ARGS]
+    return [("grid_terms", grid_terms, types.UniTuple(types.float64, 4)(*args))]
 
 
 def check_module(module: ModuleType, cases: int = 400, seed: int = 20220212) -> str | None:
@@ -282,8 +281,8 @@ def check_module(module: ModuleType, cases: int = 400, seed: int = 20220212) -> 
 
 
 AHEAD = Kernels(name="rink_sim_frame", what="the metrics' grid kernel", exports=_exports,
-                sources=("rink_sim.analysis.frame_jit", "controllers.simd_jit",
-                         "controllers.safety_jit"),
+                sources=("rink_sim.analysis.frame_jit", "rink_sim.analysis.frame_aot",
+                         "controllers.simd_jit", "controllers.safety_jit"),
                 check=check_module)
 """:func:`grid_terms` compiled ahead of time (:func:`rink_sim.aot.ensure` with
 ``"rink_sim.analysis.frame_jit:AHEAD"``)."""
